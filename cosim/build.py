@@ -1,0 +1,132 @@
+"""Build the project's four FMUs from ``fmu_sources/`` with pythonfmu.
+
+Each FMU bundles its slave script, the pure core :mod:`auvppc` and the
+shared template :mod:`auvppc_fmi` (pythonfmu project files), and is checked
+with :func:`fmpy.validation.validate_fmu`.  A rebuild is skipped when the
+FMU already carries the SHA-256 of its sources (content, not timestamps),
+the pythonfmu version and the build options in
+``resources/auvppc_build.json``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import shutil
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+ROOT = Path(__file__).resolve().parent.parent
+SOURCES = ROOT / "fmu_sources"
+DEFAULT_DEST = ROOT / "artifacts" / "fmus"
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+PACKAGES = ("auvppc", "auvppc_fmi")
+STAMP = "resources/auvppc_build.json"
+#: pythonfmu capability flags: FMU state get/set and serialization are
+#: implemented (all hidden state is saved) and exercised by the compliance tests.
+OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+
+
+class BuildError(RuntimeError):
+    """An FMU failed to build or to validate."""
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    model: str
+    path: Path
+    built: bool          # False if skipped as up to date
+    seconds: float
+
+
+def _source_files(model: str) -> list[Path]:
+    files = [SOURCES / f"{model}.py"]
+    for pkg in PACKAGES:
+        files += sorted(p for p in (SOURCES / pkg).rglob("*.py") if "__pycache__" not in p.parts)
+    return files
+
+
+def source_hash(model: str) -> str:
+    """SHA-256 over the model's sources, the pythonfmu version and the options."""
+    import pythonfmu
+
+    h = hashlib.sha256()
+    h.update(f"pythonfmu={pythonfmu.__version__};options={sorted(OPTIONS.items())}".encode())
+    for f in _source_files(model):
+        h.update(str(f.relative_to(SOURCES)).encode())
+        h.update(b"\0")
+        h.update(f.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def stamp_of(fmu: Path) -> dict | None:
+    """The build stamp inside an FMU, or None if absent or unreadable."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return json.loads(z.read(STAMP))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def is_up_to_date(model: str, dest: Path = DEFAULT_DEST) -> bool:
+    stamp = stamp_of(Path(dest) / f"{model}.fmu")
+    return stamp is not None and stamp.get("sha256") == source_hash(model)
+
+
+def build_one(model: str, dest: Path = DEFAULT_DEST, force: bool = False) -> BuildReport:
+    """Build ``model`` into ``dest`` unless it is up to date; validate it."""
+    from fmpy.validation import validate_fmu
+    from pythonfmu.builder import FmuBuilder
+
+    import auvppc
+
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    target = dest / f"{model}.fmu"
+    digest = source_hash(model)
+    if not force and is_up_to_date(model, dest):
+        return BuildReport(model, target, False, 0.0)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="auvppc_build_") as tmp:
+        tmp = Path(tmp)
+        # Copy the packages without __pycache__ so the FMU holds sources only.
+        for pkg in PACKAGES:
+            shutil.copytree(SOURCES / pkg, tmp / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+        out = FmuBuilder.build_FMU(SOURCES / f"{model}.py", dest=tmp / "out",
+                                   project_files=[tmp / p for p in PACKAGES], **OPTIONS)
+        with zipfile.ZipFile(out, "a") as z:
+            z.writestr(STAMP, json.dumps({"model": model, "sha256": digest,
+                                          "version": auvppc.__version__}, indent=1))
+        problems = validate_fmu(str(out))
+        if problems:
+            raise BuildError(f"{model}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
+        shutil.move(str(out), target)
+    return BuildReport(model, target, True, time.perf_counter() - t0)
+
+
+def build_all(dest: Path = DEFAULT_DEST, force: bool = False, models=MODELS) -> list[BuildReport]:
+    """Build (or skip, if up to date) every FMU; raise BuildError listing failures."""
+    reports, errors = [], []
+    for m in models:
+        try:
+            reports.append(build_one(m, dest, force))
+        except BuildError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise BuildError("\n".join(errors))
+    return reports
+
+
+def ensure_built(dest: Path = DEFAULT_DEST) -> Path:
+    """Build missing or outdated FMUs; return the FMU directory."""
+    for r in build_all(dest):
+        if r.built:
+            log.info("built %s in %.1f s", r.path, r.seconds)
+    return Path(dest)

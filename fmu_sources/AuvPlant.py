@@ -1,0 +1,126 @@
+"""AuvPlant: the 6-DOF underactuated torpedo AUV of eqs. (3)-(10) as an FMU.
+
+Inputs: control wrench tau (X, M, N), wave wrench (X..N), inertial current.
+Outputs: pose (position, R = [n o t], ZYX angles for display), body velocities.
+Integration: RK4 substeps of at most h_int landing exactly on each
+communication point, inputs held over the step; unit quaternion inside.
+"""
+
+from auvppc import plant, so3
+from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215
+from auvppc_fmi import V
+from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
+
+_MASS_UNITS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
+_DAMP_UNITS = ("kg/s", "kg/s", "kg/s", "kg.m2/s", "kg.m2/s", "kg.m2/s")
+_AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+_R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # yaw +90 deg: a proper R close to the paper's
+
+VARIABLES = (
+    V("tau.X", "Real", "input", "N", "control force along the surge axis n", 0.0),
+    V("tau.M", "Real", "input", "N.m", "control torque about the transverse axis o (pitch)", 0.0),
+    V("tau.N", "Real", "input", "N.m", "control torque about the vertical axis t (yaw)", 0.0),
+    *(V(f"wave.{d}", "Real", "input", u, f"wave {w} in {a}, body frame (delta_{s} of eqs. (5)-(10))", 0.0)
+      for d, u, w, a, s in zip("XYZKMN", ("N",) * 3 + ("N.m",) * 3, ("force",) * 3 + ("torque",) * 3,
+                               _AXES, "uvwpqr")),
+    *(V(f"current.{c}", "Real", "input", "m/s", f"ocean current, inertial {c} (delta_{c} of eq. (3))", 0.0)
+      for c in "xyz"),
+    *(V(f"pose.{c}", "Real", "output", "m", f"position {c} of the vehicle in the inertial frame")
+      for c in "xyz"),
+    *(V(f"pose.R{i}{j}", "Real", "output", "1",
+        f"rotation matrix R = [n o t] (body to inertial), row {i}, column {j}")
+      for i in (1, 2, 3) for j in (1, 2, 3)),
+    V("pose.roll", "Real", "output", "rad", "ZYX roll angle from R (display only)"),
+    V("pose.pitch", "Real", "output", "rad", "ZYX pitch angle from R (display only; singular at +-90 deg)"),
+    V("pose.yaw", "Real", "output", "rad", "ZYX yaw angle from R (display only)"),
+    *(V(f"nu.{c}", "Real", "output", u, f"{a} velocity in the body frame")
+      for c, u, a in zip("uvwpqr", ("m/s",) * 3 + ("rad/s",) * 3, _AXES)),
+    *(V(n, "Real", "parameter", u, f"{a} inertia including added mass (must be > 0)", getattr(TORPEDO_215, n))
+      for n, u, a in zip(MASS_NAMES, _MASS_UNITS, _AXES)),
+    *(V(n, "Real", "parameter", u, f"linear {a} damping (must be < 0)", getattr(TORPEDO_215, n))
+      for n, u, a in zip(DAMPING_NAMES, _DAMP_UNITS, _AXES)),
+    V("x0", "Real", "parameter", "m", "initial position x (paper Sec. V)", -65.0),
+    V("y0", "Real", "parameter", "m", "initial position y (paper Sec. V)", -15.0),
+    V("z0", "Real", "parameter", "m", "initial position z (paper Sec. V)", 5.0),
+    *(V(f"R0_{i}{j}", "Real", "parameter", "1",
+        f"initial rotation matrix, row {i}, column {j} (orthonormal within 1e-6, det +1)", _R0[3 * i + j - 4])
+      for i in (1, 2, 3) for j in (1, 2, 3)),
+    *(V(f"{c}0", "Real", "parameter", u, f"initial {a} velocity", 0.0)
+      for c, u, a in zip("uvwpqr", ("m/s",) * 3 + ("rad/s",) * 3, _AXES)),
+    V("h_int", "Real", "parameter", "s", "largest internal RK4 substep (must be > 0)", 0.001),
+)
+
+_IN = slice(0, 12)
+_OUT0 = 12
+
+
+class AuvPlant(Fmi2Slave):
+    """6-DOF underactuated torpedo AUV, eqs. (3)-(10), actuated in surge, pitch and yaw."""
+
+    VARIABLES = VARIABLES
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._x = None
+        self._par = None
+        self._h_int = 0.001
+
+    def _init_outputs(self):
+        v, vr = self._v, self.vr
+        pos = [v[vr(n)] for n in ("x0", "y0", "z0")]
+        R = [v[vr(f"R0_{i}{j}")] for i in (1, 2, 3) for j in (1, 2, 3)]
+        nu = [v[vr(f"{c}0")] for c in "uvwpqr"]
+        self._write(tuple(pos) + tuple(R) + (0.0, 0.0, 0.0) + tuple(nu), euler=False)
+
+    def _write(self, y, euler=True):
+        """y = pos(3) + R(9) + angles(3) + nu(6)."""
+        v = self._v
+        v[_OUT0:_OUT0 + 21] = y
+        if euler:
+            v[_OUT0 + 12:_OUT0 + 15] = so3.rot_to_euler_zyx(y[3:12])
+
+    def _outputs_from_state(self):
+        x = self._x
+        R = plant.rotation(x)
+        self._v[_OUT0:_OUT0 + 21] = (x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
+
+    def _init_model(self):
+        from auvppc.vehicle import VehicleParams
+        p = self.params(MASS_NAMES + DAMPING_NAMES)
+        problems = VehicleParams(**p).problems()
+        R0 = [self._v[self.vr(f"R0_{i}{j}")] for i in (1, 2, 3) for j in (1, 2, 3)]
+        bad = so3.rotation_problem(R0, 1e-6, "R0 (R0_11..R0_33)")
+        if bad:
+            problems.append(bad)
+        h_int = self._v[self.vr("h_int")]
+        if not h_int > 0:
+            problems.append(f"h_int = {h_int!r} s must be > 0 (the largest RK4 substep)")
+        if problems:
+            return problems
+        self._par = VehicleParams(**p).as_tuple()
+        self._h_int = float(h_int)
+        pos = [self._v[self.vr(n)] for n in ("x0", "y0", "z0")]
+        nu = [self._v[self.vr(f"{c}0")] for c in "uvwpqr"]
+        self._x = plant.initial_state(pos, R0, nu)
+        self._outputs_from_state()
+        return []
+
+    def _step_model(self, t, h):
+        x = plant.advance(t, self._x, self._v[_IN], self._par, h, self._h_int)
+        s = sum(x)
+        if not (s - s == 0.0):
+            self._error(f"the state became non-finite in [{t!r}, {t + h!r}]; the inputs were "
+                        f"{dict(zip([s.name for s in VARIABLES[_IN]], self._v[_IN]))}; reduce h_int or "
+                        f"check the inputs' magnitude")
+            return False
+        self._x = x
+        self._outputs_from_state()
+        return True
+
+    def _hidden_state(self):
+        return {"x": self._x, "par": self._par, "h_int": self._h_int}
+
+    def _restore_hidden(self, s):
+        self._x = None if s["x"] is None else tuple(s["x"])
+        self._par = None if s["par"] is None else tuple(s["par"])
+        self._h_int = s["h_int"]
