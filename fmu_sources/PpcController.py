@@ -45,6 +45,8 @@ VARIABLES = (
       for c in CHANNELS),
     *(V(f"rho.{c}", "Real", "output", _RHO_UNIT[c], f"performance function rho_{c}(t) of the {_WHAT[c]}")
       for c in CHANNELS),
+    *(V(f"xi_peak.{c}", "Real", "output", "1", f"peak |xi_{c}| over all communication points so far")
+      for c in CHANNELS),
     V("funnel.ok", "Boolean", "output", None, "true while every |xi| < 1 at this communication point"),
     V("funnel.violations", "Integer", "output", None, "number of funnel exits (episodes) so far"),
     *(V(f"k_{c}", "Real", "parameter", _K_UNIT[c], f"gain k_{c} of eqs. (15)-(16) (> 0)", getattr(_D, f"k_{c}"))
@@ -76,7 +78,7 @@ class PpcController(Fmi2Slave):
         self._strict = False
         self._violations = 0
         self._in_episode = False
-        self._vr_ok = self.vr("funnel.ok")
+        self._peak = [0.0] * 6
 
     def _evaluate(self, t):
         v = self._v
@@ -88,14 +90,21 @@ class PpcController(Fmi2Slave):
         tau, err, cmd, xi, rho, violated = out
         v = self._v
         v[_OUT0:_OUT0 + 21] = tau + err + cmd + xi + rho
-        v[_OUT0 + 21] = not violated
-        v[_OUT0 + 22] = self._violations
+        pk = self._peak
+        for i in range(6):
+            a = abs(xi[i])
+            if a > pk[i]:
+                pk[i] = a
+        v[_OUT0 + 21:_OUT0 + 27] = pk
+        v[_OUT0 + 27] = not violated
+        v[_OUT0 + 28] = self._violations
 
     def _init_outputs(self):
         try:
             P = PpcParams(**self.params(_PARAM_NAMES))
             if not P.problems():
                 self._law = PpcLaw(P)
+                self._peak = [0.0] * 6
                 self._write(self._evaluate(self._t))
         except Exception:
             pass  # provisional outputs only; exitInitializationMode reports problems
@@ -110,6 +119,7 @@ class PpcController(Fmi2Slave):
         self._strict = bool(v[self.vr("strict")])
         self._violations = 0
         self._in_episode = False
+        self._peak = [0.0] * 6
         self._write(self._evaluate(self._t))
         return []
 
@@ -138,10 +148,12 @@ class PpcController(Fmi2Slave):
 
     def _hidden_state(self):
         return {"violations": self._violations, "episode": self._in_episode, "strict": self._strict,
+                "peak": list(self._peak),
                 "params": None if self._law is None else self.params(_PARAM_NAMES)}
 
     def _restore_hidden(self, s):
         self._violations = s["violations"]
         self._in_episode = s["episode"]
         self._strict = s["strict"]
+        self._peak = list(s["peak"])
         self._law = None if s["params"] is None else PpcLaw(PpcParams(**s["params"]))
