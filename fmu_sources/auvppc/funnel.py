@@ -42,6 +42,8 @@ class PerformanceFunction:
 
 def T(xi: float) -> float:
     """ln((1 + xi) / (1 - xi)); raises ValueError outside (-1, 1)."""
+    if not -1.0 < xi < 1.0:
+        raise ValueError(f"T(xi) needs |xi| < 1, got xi = {xi!r}")
     return math.log((1.0 + xi) / (1.0 - xi))
 
 
