@@ -104,6 +104,8 @@ class PpcParams:
             val = getattr(self, f"rho_{ch}_0")
             if not val < 1:
                 out.append(f"condition {cond} of Sec. IV-A fails: rho_{ch}_0 = {val!r} must be < 1")
+        if self.l_o < 0 or self.l_t < 0:
+            return out  # reported above; rho_o, rho_t grow without bound (and exp overflows)
         peak = self.peak_orientation_sum()
         if not peak < 1:
             cap = math.sqrt(max(0.0, 1.0 - self.rho_t_0 ** 2))
