@@ -1,0 +1,91 @@
+# ---------------------------------------------------------------------------
+# FMU tests section (tests/test_core.py, tests/test_fmus.py, tests/compliance/)
+#
+# - makes the repo root and fmu_sources importable when the project is not
+#   installed (guarded: only if ``import auvppc`` fails);
+# - puts tests/compliance on sys.path for the shared harness ``fmi_harness``;
+# - builds the four FMUs ONCE per session into a temporary directory
+#   (``fmu_dir``) and extracts each ONCE (``fmu_models``), so that every test
+#   reuses the same shared libraries (each extra extracted copy of a pythonfmu
+#   binary is one more library whose exit handler can misbehave, see
+#   fmi_harness's module docstring).
+# ---------------------------------------------------------------------------
+import sys
+from pathlib import Path
+
+import pytest
+
+_TESTS = Path(__file__).resolve().parent
+_ROOT = _TESTS.parent
+
+try:
+    import auvppc  # noqa: F401
+except ImportError:
+    for _p in (_ROOT / "fmu_sources", _ROOT):
+        if str(_p) not in sys.path:
+            sys.path.insert(0, str(_p))
+
+if str(_TESTS / "compliance") not in sys.path:
+    sys.path.insert(0, str(_TESTS / "compliance"))
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """The four FMUs, built once per session with ``cosim.build.build_all``."""
+    from cosim.build import build_all
+
+    dest = tmp_path_factory.mktemp("fmus")
+    build_all(dest)
+    return dest
+
+
+@pytest.fixture(scope="session")
+def fmu_models(fmu_dir, tmp_path_factory):
+    """``{model name: fmi_harness.Model}``, each FMU extracted once."""
+    import fmi_harness
+
+    root = tmp_path_factory.mktemp("unzipped")
+    return {m: fmi_harness.Model(fmu_dir / f"{m}.fmu", root / m) for m in fmi_harness.MODELS}
+
+
+# ---------------------------------------------------------------------------
+# Master tests section (tests/test_master.py, tests/test_system.py)
+#
+# - builds the toy FMUs of tests/toyfmus ONCE per session (``toy_fmu_dir``).
+# ---------------------------------------------------------------------------
+
+if str(_ROOT) not in sys.path:
+    sys.path.insert(0, str(_ROOT))
+
+TOY_MODELS = ("ToySource", "ToyGain", "ToyIntegrator")
+
+
+@pytest.fixture(scope="session")
+def toy_fmu_dir(tmp_path_factory) -> Path:
+    """A directory with ToySource.fmu, ToyGain.fmu and ToyIntegrator.fmu (pythonfmu)."""
+    from pythonfmu.builder import FmuBuilder
+
+    dest = tmp_path_factory.mktemp("toyfmus")
+    for model in TOY_MODELS:
+        FmuBuilder.build_FMU(_TESTS / "toyfmus" / f"{model}.py", dest=dest)
+    return dest
+
+
+# ---------------------------------------------------------------------------
+# Toy FMUs section (tests/test_master.py)
+#
+# RECONSTRUCTED: the original section of this file was overwritten by mistake
+# (it was untracked, so git could not restore it).  This rebuilds the fixture
+# tests/test_master.py uses: the toy slaves in tests/toyfmus/ built once per
+# session with pythonfmu.  Owner of tests/test_master.py: please check it
+# against what you had and replace it if yours differed.
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def toy_fmu_dir(tmp_path_factory) -> Path:
+    """ToySource, ToyGain and ToyIntegrator FMUs, built once per session."""
+    from pythonfmu.builder import FmuBuilder
+
+    dest = tmp_path_factory.mktemp("toyfmus")
+    for script in sorted((_TESTS / "toyfmus").glob("Toy*.py")):
+        FmuBuilder.build_FMU(script, dest=dest)
+    return dest
