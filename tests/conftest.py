@@ -51,41 +51,27 @@ def fmu_models(fmu_dir, tmp_path_factory):
 # ---------------------------------------------------------------------------
 # Master tests section (tests/test_master.py, tests/test_system.py)
 #
+# - makes the repo root importable (for ``cosim``) when not installed;
 # - builds the toy FMUs of tests/toyfmus ONCE per session (``toy_fmu_dir``).
 # ---------------------------------------------------------------------------
+import sys as _sys  # noqa: E402
+from pathlib import Path as _Path  # noqa: E402
 
-if str(_ROOT) not in sys.path:
-    sys.path.insert(0, str(_ROOT))
+import pytest as _pytest  # noqa: E402
+
+_MASTER_TESTS = _Path(__file__).resolve().parent
+if str(_MASTER_TESTS.parent) not in _sys.path:
+    _sys.path.insert(0, str(_MASTER_TESTS.parent))
 
 TOY_MODELS = ("ToySource", "ToyGain", "ToyIntegrator")
 
 
-@pytest.fixture(scope="session")
-def toy_fmu_dir(tmp_path_factory) -> Path:
+@_pytest.fixture(scope="session")
+def toy_fmu_dir(tmp_path_factory) -> _Path:
     """A directory with ToySource.fmu, ToyGain.fmu and ToyIntegrator.fmu (pythonfmu)."""
     from pythonfmu.builder import FmuBuilder
 
     dest = tmp_path_factory.mktemp("toyfmus")
     for model in TOY_MODELS:
-        FmuBuilder.build_FMU(_TESTS / "toyfmus" / f"{model}.py", dest=dest)
-    return dest
-
-
-# ---------------------------------------------------------------------------
-# Toy FMUs section (tests/test_master.py)
-#
-# RECONSTRUCTED: the original section of this file was overwritten by mistake
-# (it was untracked, so git could not restore it).  This rebuilds the fixture
-# tests/test_master.py uses: the toy slaves in tests/toyfmus/ built once per
-# session with pythonfmu.  Owner of tests/test_master.py: please check it
-# against what you had and replace it if yours differed.
-# ---------------------------------------------------------------------------
-@pytest.fixture(scope="session")
-def toy_fmu_dir(tmp_path_factory) -> Path:
-    """ToySource, ToyGain and ToyIntegrator FMUs, built once per session."""
-    from pythonfmu.builder import FmuBuilder
-
-    dest = tmp_path_factory.mktemp("toyfmus")
-    for script in sorted((_TESTS / "toyfmus").glob("Toy*.py")):
-        FmuBuilder.build_FMU(script, dest=dest)
+        FmuBuilder.build_FMU(_MASTER_TESTS / "toyfmus" / f"{model}.py", dest=dest)
     return dest
