@@ -343,11 +343,11 @@ class Result:
         The stepping order used.
     """
 
-    system: System
-    data: np.ndarray
+    system: System = field(repr=False)
+    data: np.ndarray = field(repr=False)
     wall_time: float
     steps: int
-    messages: dict[str, list[LogMessage]] = field(default_factory=dict)
+    messages: dict[str, list[LogMessage]] = field(default_factory=dict, repr=False)
     warnings: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     order: list[str] = field(default_factory=list)

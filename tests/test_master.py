@@ -323,3 +323,30 @@ def test_run_in_a_spawned_worker(toy_fmu_dir):
     with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
         remote = pool.submit(run, s).result(timeout=120)
     assert_array_equal(remote.data, local.data)
+
+
+# --------------------------------------------------------------------------- the project's FMUs
+
+
+def test_paper_scenario_initializes_the_controller_with_the_real_pose(fmu_dir):
+    """Integration with the four project FMUs (session fixture ``fmu_dir``).
+
+    At t0 the controller must see the plant's initial pose and the reference's
+    initial point, not the zeros its inputs start with; the derived
+    Gauss-Seidel order is the scenario's documented one.
+    """
+    from pathlib import Path
+
+    from cosim.system import apply_overrides, load_system
+
+    path = Path(master.__file__).resolve().parent / "scenarios" / "paper.toml"
+    s = apply_overrides(load_system(path, fmu_dir=fmu_dir), {"system.stop_time": 0.05})
+    assert execution_order(s.replace(order=None)) == ["controller", "plant", "disturbance", "reference"]
+    assert initialization_order(s).index("plant") < initialization_order(s).index("controller")
+    r = run(s)
+    row0 = r.data[0]
+    p = np.array([row0[f"plant.pose.{c}"] for c in "xyz"])
+    pd = np.array([row0[f"reference.ref.{c}"] for c in "xyz"])
+    assert np.linalg.norm(p) > 10 and np.linalg.norm(pd) > 10
+    assert row0["controller.err.e_d"] == pytest.approx(np.linalg.norm(pd - p), rel=1e-12)
+    assert r.steps == 50 and r.column("controller.funnel.violations")[-1] == 0
