@@ -111,10 +111,13 @@ class AuvFmuBase(_PyFmuSlave):
         self._kind_all = {k: frozenset(s) for k, s in kinds.items()}
         self._kind_step_settable = {k: frozenset(s & inputs) for k, s in kinds.items()}
         self._kind_init_settable = {k: frozenset(s & (inputs | params)) for k, s in kinds.items()}
+        self._real_all = self._kind_all["Real"]
+        self._real_step_settable = self._kind_step_settable["Real"]
         real_in = sorted(i for i in inputs if i in kinds["Real"])
         if real_in and real_in != list(range(real_in[0], real_in[-1] + 1)):
             raise AssertionError(f"{self.modelName}: Real inputs must have contiguous value references")
         self._in_slice = slice(real_in[0], real_in[-1] + 1) if real_in else slice(0, 0)
+        self._has_inputs = bool(real_in)
         self._phase = INSTANTIATED
         self._dirty = False
         self._t_start = 0.0
@@ -181,6 +184,12 @@ class AuvFmuBase(_PyFmuSlave):
     def params(self, names: Sequence[str]) -> dict[str, Any]:
         return {n: self._v[self._vr[n]] for n in names}
 
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug=None):
+        """Queue a log message; '%' is doubled because the FMI 2.0 logger
+        callback treats the message as a printf format (an unescaped '%'
+        crashes printf-style hosts, fmpy's logger among them)."""
+        super().log(msg.replace("%", "%%"), status, category)
+
     def _error(self, msg: str) -> None:
         self.log(f"{self.modelName} '{self.instance_name}': {msg}", Fmi2Status.error)
 
@@ -239,13 +248,13 @@ class AuvFmuBase(_PyFmuSlave):
             # Fast path: everything in order (one comparison chain per step).
             if (self._phase is STEP and 0.0 < step_size < _INF and -1e-9 <= current_time - t <= 1e-9
                     and current_time + step_size <= self._t_stop_eff):
-                s = sum(self._v[self._in_slice])
+                s = sum(self._v[self._in_slice]) if self._has_inputs else 0.0
                 if s - s == 0.0:
-                    ok = self._step_model(current_time, step_size)
-                    if ok:
+                    if self._step_model(current_time, step_size):
                         self._t = current_time + step_size
                         self._dirty = False
-                    return bool(ok)
+                        return True
+                    return False
             return self._do_step_checked(current_time, step_size)
         except Exception as exc:  # never let an exception out of doStep
             self._error(f"doStep({current_time!r}, {step_size!r}) failed: {type(exc).__name__}: {exc}")
@@ -314,13 +323,18 @@ class AuvFmuBase(_PyFmuSlave):
         self._dirty = True
 
     def get_real(self, vrs):
-        if self._phase != STEP or self._dirty or not self._kind_all["Real"].issuperset(vrs):
-            self._check_get(vrs, "Real")
-        v = self._v
-        return [float(v[i]) for i in vrs]
+        # Fast path in step mode; values are Python floats (or ints, which
+        # the C side converts with PyFloat_AsDouble just the same).
+        if self._phase is STEP and not self._dirty and self._real_all.issuperset(vrs):
+            return list(map(self._v.__getitem__, vrs))
+        self._check_get(vrs, "Real")
+        return [float(self._v[i]) for i in vrs]
 
     def set_real(self, vrs, values):
-        self._check_set(vrs, "Real")
+        if self._phase is STEP and self._real_step_settable.issuperset(vrs):
+            self._dirty = True
+        else:
+            self._check_set(vrs, "Real")
         v = self._v
         for i, x in zip(vrs, values):
             v[i] = x
