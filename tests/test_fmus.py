@@ -24,8 +24,8 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
-from fmi_harness import (DISCARD, FATAL, MODELS, OK, WARNING, Instance, Model, R_YAW90, assert_bitwise_equal,
-                         controller_inputs, grid, helix, plant_inputs, run)
+from fmi_harness import (DISCARD, FATAL, MODELS, OK, Instance, Model, R_YAW90, assert_bitwise_equal,
+                         controller_inputs, grid, plant_inputs, run)
 
 # =========================================================================== the contract as data
 

@@ -45,7 +45,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 import subprocess
 import sys
 import textwrap
@@ -54,7 +53,7 @@ from collections import defaultdict
 from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from fmpy import calloc, free, read_model_description
@@ -153,13 +152,27 @@ class Instance:
     fatal, only :meth:`free` may be called.
     """
 
-    def __init__(self, model: Model, name: str | None = None, callbacks=None, logging_on: bool = True):
+    def __init__(self, model: Model, name: str | None = None, callbacks=None, logging_on: bool = True,
+                 resource_uri: str | None = None):
+        """``resource_uri``: pass this fmuResourceLocation instead of fmpy's
+        (``Path.as_uri()``, which percent-encodes spaces and non-ASCII)."""
         self.model = model
         self.name = name or f"{model.name}#{next(_counter)}"
         MESSAGES.pop(self.name, None)
         self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=str(model.unzip_dir),
                              modelIdentifier=model.identifier, instanceName=self.name)
-        self.fmu.instantiate(callbacks=callbacks or make_callbacks(), loggingOn=logging_on)
+        cb = callbacks or make_callbacks()
+        if resource_uri is None:
+            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        else:
+            from fmpy.fmi2 import fmi2CoSimulation
+
+            self.fmu.callbacks = cb
+            self.fmu.component = self.fmu.fmi2Instantiate(
+                self.name.encode("utf-8"), fmi2CoSimulation, model.md.guid.encode("utf-8"),
+                resource_uri.encode("utf-8"), byref(cb), 0, int(logging_on))
+            if not self.fmu.component:
+                raise RuntimeError(f"fmi2Instantiate returned NULL for {resource_uri!r}")
         self.fatal = False
         self.freed = False
 
@@ -320,6 +333,10 @@ def controller_inputs(p=(-65.0, -15.0, 5.0), R=R_YAW90, nu=(0.0, 0.0, 0.0), ref=
     return d
 
 
+#: the paper's start (Sec. V, with the proper R(0)): the controller's inputs at t = 0
+PAPER_INPUTS = controller_inputs()
+
+
 def plant_inputs(t: float) -> dict:
     """Smooth, deterministic wrench, waves and current (all inputs of AuvPlant)."""
     d = {"tau.X": 150.0 + 50.0 * math.sin(0.7 * t), "tau.M": 5.0 * math.sin(0.5 * t),
@@ -432,8 +449,3 @@ def assert_bitwise_equal(a: np.ndarray, b: np.ndarray, what: str = "") -> None:
         i, j = np.argwhere(diff)[0]
         raise AssertionError(f"{what}: {int(diff.sum())} values differ; first at row {i}, column {j}: "
                              f"{a[i, j]!r} != {b[i, j]!r}")
-
-
-def contains_all(text: str, fragments: Iterable[str]) -> list[str]:
-    """The fragments missing from ``text``."""
-    return [f for f in fragments if f not in text]

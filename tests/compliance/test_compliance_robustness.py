@@ -1,0 +1,174 @@
+"""Robustness, each FMU: non-finite inputs and out-of-range parameters give
+the documented messages (never NaN outputs, never a crash), and FMU paths
+with spaces and non-ASCII characters.
+
+Status policy (fmu_sources/auvppc_fmi/__init__.py): a non-finite input is
+found at ``doStep``, which returns ``fmi2Discard`` with an error naming the
+input; a bad parameter is found at ``exitInitializationMode``, which pythonfmu
+reports as ``fmi2Fatal`` with the message logged first.  Fatal cases run in
+child processes (a fatal poisons the process, see fmi_harness).
+
+Paths: pythonfmu 0.7.0 turns the resource URI into a path by replacing only
+``%20``; fmpy passes ``Path.as_uri()``, which percent-encodes non-ASCII
+characters as UTF-8 bytes.  So in a folder like ``ünï`` the slave module
+cannot be imported and fmi2Instantiate segfaults (SIGSEGV in its error
+path).  That case is an expected failure (strict: it is reported the day it
+is fixed); a host that passes the file URI unencoded works, and spaces work.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fmi_harness import (DISCARD, FATAL, MODELS, OK, SCENARIOS, PAPER_INPUTS, Instance, grid, run_children,
+                         scenario_run)
+
+NAN, INF = float("nan"), float("inf")
+
+
+# =========================================================================== non-finite inputs
+
+@pytest.mark.parametrize("bad", [NAN, INF, -INF], ids=["nan", "inf", "-inf"])
+@pytest.mark.parametrize("name", [m for m in MODELS if SCENARIOS[m].inputs])   # the sources have no inputs
+def test_every_non_finite_input_is_discarded_with_its_name(fmu_models, name, bad):
+    model = fmu_models[name]
+    sc = SCENARIOS[model.name]
+    good = sc.inputs(0.0)
+    with Instance(model) as i:
+        assert sc.start(i) == OK
+        for k, name in enumerate(model.inputs):
+            assert i.set({name: bad}) == OK
+            assert i.step(0.0, 0.01) == DISCARD, name
+            assert i.errors[-1] == (f"{model.name} '{i.name}': input {name} = {bad!r} is not finite; "
+                                    f"inputs must be finite numbers")
+            assert i.set({name: good[name]}) == OK
+        assert len(i.errors) == len(model.inputs)
+        assert i.step(0.0, 0.01) == OK                             # and the instance is fine
+        assert np.isfinite(np.array(i.get(model.outputs), dtype=float)).all()
+
+
+# =========================================================================== parameters
+
+#: model -> [(parameters, init inputs, fragment of the documented message)]
+PARAMETERS = {
+    "AuvPlant": [({"m_v": -1.0}, None, "m_v = -1.0 must be > 0 (a mass or inertia)"),
+                 ({"Y_v": 1.0}, None, "Y_v = 1.0 must be < 0 (linear damping is dissipative)"),
+                 ({"h_int": -0.001}, None, "h_int = -0.001 s must be > 0"),
+                 ({"R0_11": NAN}, None, "R0_11 = nan must be finite"),
+                 ({"u0": INF}, None, "u0 = inf must be finite"),
+                 ({"R0_13": 0.5}, None, "R0 (R0_11..R0_33) is not orthonormal")],
+    "PpcController": [({"rho_t_0": 1.5}, "paper", "condition c of Sec. IV-A fails: rho_t_0 = 1.5 must be < 1"),
+                      ({"k_u": NAN}, "paper", "k_u = nan must be finite"),
+                      ({"l_t": -1.0}, "paper", "l_t = -1.0 must be >= 0"),
+                      ({"rho_low": 0.2}, "paper", "rho_d_inf = 0.1 must exceed rho_low = 0.2"),
+                      ({}, {"pose.x": NAN}, "pose.x = nan must be finite")],
+    "OceanDisturbance": [({"freq_min": 0.2}, None, "freq_min = 0.2 must be <= freq_max = 0.1"),
+                         ({"n_sines": -1}, None, "n_sines = -1 must be >= 0"),
+                         ({"gm_speed_sigma": -0.1}, None, "gm_speed_sigma = -0.1 must be >= 0 (0 turns the drift off)"),
+                         ({"gain_K": NAN}, None, "gain_K = nan must be finite"),
+                         ({"freq_min": -0.01}, None, "freq_min = -0.01 must be >= 0 rad/s")],
+    "ReferenceTrajectory": [({"axis_y": 0.0}, None, "axis_x, axis_y, axis_z must not all be 0"),
+                            ({"start_x": 0.0, "start_y": 1.0}, None, "must not be parallel to the axis"),
+                            ({"omega": INF}, None, "omega = inf must be finite"),
+                            ({"shape": 5}, None, "shape = 5 must be 0 (helix) or 1 (line)")],
+}
+
+_PARAM_CHILD = """
+m = Model(ARGS["fmu"], ARGS["unzip"])
+i = Instance(m)
+inputs = PAPER_INPUTS if ARGS["inputs"] == "paper" else ARGS["inputs"]
+RESULT.update(status=i.init(ARGS["params"], inputs), errors=i.errors, name=i.name)
+"""
+
+
+@pytest.fixture(scope="module")
+def parameter_children(fmu_models):
+    jobs = {}
+    for m, cases in PARAMETERS.items():
+        for k, (params, inputs, _) in enumerate(cases):
+            if isinstance(inputs, dict) and m == "PpcController":
+                inputs = {**PAPER_INPUTS, **inputs}
+            jobs[(m, k)] = (_PARAM_CHILD, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir),
+                                           "params": params, "inputs": inputs})
+    return run_children(jobs)
+
+
+@pytest.mark.parametrize("name,k", [(m, k) for m, cases in PARAMETERS.items() for k in range(len(cases))],
+                         ids=[f"{m}-{c[2][:40]}" for m, cases in PARAMETERS.items() for c in cases])
+def test_out_of_range_parameter_fails_initialization_with_its_message(parameter_children, name, k):
+    child = parameter_children[(name, k)]
+    assert child.result is not None, child.describe()
+    r = child.result
+    assert r["status"] == FATAL
+    assert r["errors"][0].startswith(f"{name} '{r['name']}': cannot initialize: ")
+    assert PARAMETERS[name][k][2] in r["errors"][0], r["errors"][0]
+
+
+# =========================================================================== paths
+
+_PATH_CHILD = """
+import shutil
+from pathlib import Path
+base = Path(ARGS["base"])
+base.mkdir(parents=True, exist_ok=True)
+fmu = base / Path(ARGS["fmu"]).name
+shutil.copy(ARGS["fmu"], fmu)
+m = Model(fmu, base / "unzipped here")
+uri = None
+if ARGS["raw_uri"]:
+    uri = "file://" + str(m.unzip_dir / "resources")
+i = Instance(m, resource_uri=uri)
+RESULT["instantiated"] = True
+sys.stdout.write("@@INSTANTIATED@@\\n"); sys.stdout.flush()
+sc = SCENARIOS[m.name]
+RESULT["status"] = sc.start(i)
+RESULT["rows"] = run(i, grid(0.2, 0.01), m.outputs, sc.inputs).tolist()
+RESULT["errors"] = i.errors
+i.terminate_and_free()
+"""
+
+PATHS = {"spaces": ("dir with space/sub dir", False),
+         "non-ASCII, host passes a raw UTF-8 file URI": ("dir with space/ünï", True),
+         "non-ASCII, fmpy's percent-encoded URI": ("dir with space/ünï", False)}
+
+
+@pytest.fixture(scope="module")
+def path_children(fmu_models, tmp_path_factory):
+    root = tmp_path_factory.mktemp("paths")
+    jobs = {(m, p): (_PATH_CHILD, {"fmu": str(fmu_models[m].fmu), "base": str(root / m / str(j) / sub),
+                                   "raw_uri": raw})
+            for m in MODELS for j, (p, (sub, raw)) in enumerate(PATHS.items())}
+    return run_children(jobs)
+
+
+def _check_path_run(model, child):
+    assert child.result is not None, child.describe()
+    r = child.result
+    assert r["status"] == OK and r["errors"] == []
+    expect = scenario_run(model, grid(0.2, 0.01))
+    got = np.array(r["rows"], dtype=float)
+    assert got.shape == expect.shape and (got.view(np.uint64) == expect.view(np.uint64)).all()
+
+
+@pytest.mark.parametrize("path", ["spaces", "non-ASCII, host passes a raw UTF-8 file URI"])
+def test_fmu_in_a_path_with_spaces_and_non_ascii_runs(path_children, model, path):
+    _check_path_run(model, path_children[(model.name, path)])
+
+
+@pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0 decodes only %20 in the resource URI; fmpy "
+                                       "percent-encodes non-ASCII, so the slave module is not found and "
+                                       "fmi2Instantiate segfaults")
+def test_fmu_in_a_non_ascii_path_runs_with_fmpys_uri(path_children, model):
+    _check_path_run(model, path_children[(model.name, "non-ASCII, fmpy's percent-encoded URI")])
+
+
+def test_non_ascii_path_with_fmpys_uri_fails_inside_fmi2instantiate(path_children, model):
+    """Where the known failure above happens today: a signal inside
+    fmi2Instantiate, before any Python of ours runs (so nothing in fmu_sources
+    can catch it)."""
+    child = path_children[(model.name, "non-ASCII, fmpy's percent-encoded URI")]
+    if child.result is not None:
+        pytest.skip("instantiation works now; the strict xfail above reports it")
+    assert "@@INSTANTIATED@@" not in child.stdout
+    assert child.returncode < 0, child.describe()

@@ -1,0 +1,242 @@
+"""The FMI 2.0 calling sequence, each FMU:
+
+- instantiate, setup, init, steps, terminate, free repeated 100 times in one
+  process (a child) with bounded memory growth, and no growth per step;
+- calls out of order give an error status and no crash.  Every case runs in
+  its own child process: a crash is a failed test, not a dead pytest; and a
+  fatal status poisons the process (see fmi_harness).  Per the template's
+  status policy, a wrong ``doStep`` is ``fmi2Discard`` with a logged error and
+  the instance stays usable; other calls out of order raise in the slave,
+  which pythonfmu 0.7.0 can only report as ``fmi2Fatal`` (the message is in
+  its fatal log line).
+
+Memory bounds (stated; the measured values are printed with ``-s``):
+
+- 100 full cycles after 10 warm-up cycles: RSS grows by less than 8 MB.
+  Measured: 1.3-2.5 MB, linear, 13-25 kB per cycle.  It is not
+  ours: tracemalloc puts it in fmi2Instantiate, where pythonfmu 0.7.0
+  executes the slave module again and keeps each new class object alive, and
+  it adds the resources folder to ``sys.path`` on every instantiation.
+- 20,000 steps of one instance after 2,000 warm-up steps: less than 0.5 MB
+  (measured 0.0 MB): stepping, getting and setting do not leak.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from fmi_harness import DISCARD, FATAL, MODELS, OK, run_children
+
+CYCLE_BOUND_MB = 8.0
+STEP_BOUND_MB = 0.5
+
+_MEMORY = """
+import gc
+m = Model(ARGS["fmu"], ARGS["unzip"])
+sc = SCENARIOS[m.name]
+page = os.sysconf("SC_PAGE_SIZE")
+
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * page
+
+pts = grid(0.05, 0.001)
+statuses = set()
+
+def cycle():
+    i = Instance(m)
+    statuses.add(sc.start(i))
+    run(i, pts, m.outputs[:3], sc.inputs)
+    statuses.add(i.call("terminate"))
+    i.free()
+
+for _ in range(10):
+    cycle()
+gc.collect()
+r0 = rss()
+growth = []
+for k in range(100):
+    cycle()
+    if k % 25 == 24:
+        gc.collect()
+        growth.append((rss() - r0) / 1e6)
+i = Instance(m)
+statuses.add(sc.start(i))
+h = 0.001
+u = sc.inputs
+names = m.outputs
+for k in range(22000):
+    if k == 2000:
+        gc.collect()
+        r1 = rss()
+    if u:
+        i.set(u(k * h))
+    statuses.add(i.step(k * h, h))
+    i.get(names)
+gc.collect()
+RESULT.update(cycles_mb=growth, steps_mb=(rss() - r1) / 1e6, statuses=sorted(statuses),
+              errors=len(i.errors), warnings=len(i.warnings))
+i.terminate_and_free()
+"""
+
+
+@pytest.fixture(scope="module")
+def memory(fmu_models):
+    jobs = {m: (_MEMORY, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir)}) for m in MODELS}
+    return run_children(jobs, timeout=300)
+
+
+def test_repeated_calling_sequence_has_bounded_memory(memory, model):
+    child = memory[model.name]
+    assert child.result is not None, child.describe()
+    r = child.result
+    print(f"\n{model.name}: RSS growth after 25/50/75/100 cycles: "
+          + ", ".join(f"{g:.2f}" for g in r["cycles_mb"]) + f" MB; over 20,000 steps: {r['steps_mb']:.2f} MB")
+    assert r["statuses"] == [OK]
+    assert r["cycles_mb"][-1] < CYCLE_BOUND_MB
+    assert r["steps_mb"] < STEP_BOUND_MB
+    assert r["errors"] == 0
+
+
+# =========================================================================== out of order
+
+_PRELUDE = """
+m = Model(ARGS["fmu"], ARGS["unzip"])
+sc = SCENARIOS[m.name]
+i = Instance(m)
+S = RESULT.setdefault("s", [])
+
+def rec(status):
+    S.append(status)
+    return status
+"""
+
+#: case -> (child body, expected statuses, fragments the first error must contain)
+CASES = {
+    "doStep before initialization": (
+        "rec(i.step(0.0, 0.01)); rec(sc.start(i)); rec(i.step(0.0, 0.01))",
+        [DISCARD, OK, OK], ["fmi2DoStep is not allowed in instantiated",
+                            "call fmi2SetupExperiment, fmi2EnterInitializationMode and fmi2ExitInitializationMode first"]),
+    "doStep in initialization mode": (
+        "rec(i.setup()); rec(i.call('enterInitializationMode')); rec(i.step(0.0, 0.01))\n"
+        "rec(i.set({**sc.params, **(sc.inputs(0.0) if sc.inputs else {})})); rec(i.call('exitInitializationMode'))\n"
+        "rec(i.step(0.0, 0.01))",
+        [OK, OK, DISCARD, OK, OK, OK], ["fmi2DoStep is not allowed in initialization mode",
+                                        "call fmi2ExitInitializationMode first"]),
+    "doStep after terminate": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.call('terminate')); rec(i.step(0.01, 0.01))\n"
+        "rec(i.call('reset')); rec(sc.start(i)); rec(i.step(0.0, 0.01))",
+        [OK, OK, OK, DISCARD, OK, OK, OK], ["fmi2DoStep is not allowed in terminated",
+                                            "call fmi2Reset to run again"]),
+    "wrong communication point (ahead)": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.step(0.5, 0.01)); rec(i.step(0.01, 0.01))",
+        [OK, OK, DISCARD, OK], ["currentCommunicationPoint = 0.5 is not the current time 0.01",
+                                "steps must continue where the last one ended"]),
+    "wrong communication point (back)": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.step(0.0, 0.01)); rec(i.step(0.01, 0.01))",
+        [OK, OK, DISCARD, OK], ["currentCommunicationPoint = 0.0 is not the current time 0.01"]),
+    "h = 0": ("rec(sc.start(i)); rec(i.step(0.0, 0.0)); rec(i.step(0.0, 0.01))",
+              [OK, DISCARD, OK], ["communicationStepSize = 0.0 must be finite and > 0"]),
+    "h < 0": ("rec(sc.start(i)); rec(i.step(0.0, -0.01)); rec(i.step(0.0, 0.01))",
+              [OK, DISCARD, OK], ["communicationStepSize = -0.01 must be finite and > 0"]),
+    "h = inf": ("rec(sc.start(i)); rec(i.step(0.0, float('inf'))); rec(i.step(0.0, 0.01))",
+                [OK, DISCARD, OK], ["communicationStepSize = inf must be finite and > 0"]),
+    "step past stopTime": (
+        "rec(sc.start(i, stop=0.05))\n"
+        "for k in range(3): rec(i.step(0.01 * k, 0.01))\n"
+        "rec(i.step(0.03, 0.03)); rec(i.step(0.03, 0.02)); rec(i.step(0.05, 0.01))",
+        [OK, OK, OK, OK, DISCARD, OK, DISCARD], ["step [0.03, 0.06] goes past stopTime = 0.05 set in fmi2SetupExperiment"]),
+    "enterInitializationMode twice": (
+        "rec(i.setup()); rec(i.call('enterInitializationMode')); rec(i.call('enterInitializationMode'))",
+        [OK, OK, FATAL], ["fmi2EnterInitializationMode is allowed only once, after instantiation "
+                          "(now in initialization mode)"]),
+    "exitInitializationMode before enter": (
+        "rec(i.setup()); rec(i.call('exitInitializationMode'))",
+        [OK, FATAL], ["fmi2ExitInitializationMode is allowed only in initialization mode (now in instantiated)"]),
+    "setupExperiment after initialization": (
+        "rec(sc.start(i)); rec(i.setup())",
+        [OK, FATAL], ["fmi2SetupExperiment is allowed only after instantiation (now in step mode)",
+                      "call fmi2Reset first"]),
+    "terminate before initialization": (
+        "rec(i.call('terminate'))",
+        [FATAL], ["fmi2Terminate is allowed only after initialization (now in instantiated)"]),
+    "set an output": (
+        "rec(sc.start(i)); rec(i.set({m.outputs[0]: 1.0}))",
+        [OK, FATAL], ["cannot set [", "in step mode: only inputs can be set after initialization"]),
+}
+
+#: getReal after setReal without doStep: model-specific by design.
+GET_AFTER_SET = {
+    # direct feedthrough: the outputs would be stale -> refused (fatal, the only error pythonfmu can return)
+    "PpcController": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set(sc.inputs(0.01)))\n"
+        "try:\n    i.get(m.outputs[:1]); rec(0)\nexcept Exception as exc:\n    rec(exc.status)",
+        [OK, OK, OK, FATAL], ["outputs read after inputs were set without fmi2DoStep in between",
+                              "call fmi2DoStep first"]),
+    # no feedthrough: outputs are the state at the current time; new inputs act in the next doStep
+    "AuvPlant": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); before = i.get(m.outputs)\n"
+        "rec(i.set({k: 10 * v + 1 for k, v in sc.inputs(0.01).items()})); after = i.get(m.outputs)\n"
+        "RESULT['unchanged'] = before == after; rec(i.step(0.01, 0.01))\n"
+        "RESULT['moved'] = i.get(m.outputs) != after",
+        [OK, OK, OK, OK], []),
+    # no inputs: the only variables one could set in step mode are fixed parameters -> refused
+    "OceanDisturbance": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set({'current_y': -1.0}))",
+        [OK, OK, FATAL], ["cannot set ['current_y'] as Real in step mode",
+                          "only inputs can be set after initialization; parameters are fixed"]),
+    "ReferenceTrajectory": (
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set({'radius': 10.0}))",
+        [OK, OK, FATAL], ["cannot set ['radius'] as Real in step mode",
+                          "only inputs can be set after initialization; parameters are fixed"]),
+}
+
+_EPILOGUE = """
+RESULT["errors"] = i.errors
+RESULT["name"] = i.name
+if not i.fatal:
+    i.terminate_and_free()
+"""
+
+
+def _all_cases():
+    for m in MODELS:
+        for c in CASES:
+            yield m, c
+        yield m, "getReal after setReal without doStep"
+
+
+def _case(model: str, case: str):
+    return GET_AFTER_SET[model] if case == "getReal after setReal without doStep" else CASES[case]
+
+
+@pytest.fixture(scope="module")
+def out_of_order(fmu_models):
+    jobs = {}
+    for m, c in _all_cases():
+        body = _PRELUDE + _case(m, c)[0] + "\n" + _EPILOGUE
+        jobs[(m, c)] = (body, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir)})
+    return run_children(jobs)
+
+
+@pytest.mark.parametrize("case", [*CASES, "getReal after setReal without doStep"])
+def test_call_out_of_order_gives_an_error_status_and_no_crash(out_of_order, model, case):
+    _, statuses, fragments = _case(model.name, case)
+    child = out_of_order[(model.name, case)]
+    assert child.result is not None, child.describe()
+    r = child.result
+    assert r["s"] == statuses
+    if fragments:
+        # a Discard is logged by the template as "<model> '<instance>': ..."; a raised error comes
+        # back in pythonfmu's fatal line, "Fatal py exception encountered: [call] ...Error('<model>...')"
+        hits = [e for e in r["errors"] if all(f in e for f in fragments)]
+        assert hits, f"no error has all of {fragments}: {r['errors']}"
+        assert f"{model.name}" in hits[0]
+        if FATAL in statuses:
+            assert hits[0].startswith("Fatal py exception encountered: [")
+        else:
+            assert hits[0].startswith(f"{model.name} '{r['name']}': ")
+    else:
+        assert r["errors"] == []
+    if case == "getReal after setReal without doStep" and model.name == "AuvPlant":
+        assert r["unchanged"] and r["moved"]
