@@ -375,7 +375,9 @@ class AuvFmuBase(_PyFmuSlave):
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         self._v[:] = state["v"]
-        self._phase = state["phase"]
+        # the canonical constant, not the (equal) string a deserialized state
+        # carries: the fast paths test ``self._phase is STEP``
+        self._phase = {ph: ph for ph in (INSTANTIATED, INIT, STEP, TERMINATED)}[state["phase"]]
         self._dirty = state["dirty"]
         self._t = state["t"]
         self._t_start = state["t_start"]
