@@ -177,3 +177,21 @@ def test_cli_list_and_info(capsys):
     assert cli_main(["info", "PpcController"]) == 0
     out = capsys.readouterr().out
     assert "tau.X" in out and "N.m" in out and "rho_o_0" in out
+
+
+def test_master_runs_fmus_stored_under_spaces_and_non_ascii(fmu_dir, tmp_path):
+    """FMU files under a path with spaces and non-ASCII characters: the master
+    extracts them to its own temporary directory, so pythonfmu 0.7.0's
+    resource-URI decoding (only %20, see tests/compliance) is not in the way."""
+    import shutil
+
+    where = tmp_path / "dir with space" / "ünïcødé"
+    where.mkdir(parents=True)
+    for f in fmu_dir.glob("*.fmu"):
+        shutil.copy(f, where / f.name)
+    system = load_system(SCENARIOS / "paper.toml", fmu_dir=where)
+    system = apply_overrides(system, {"system.stop_time": 0.5})
+    res = run(system)
+    ref = run(load_system(SCENARIOS / "paper.toml", fmu_dir=fmu_dir).replace(stop_time=0.5))
+    assert (res.data["plant.pose.x"] == ref.data["plant.pose.x"]).all()
+    assert "ü" in str(system.resolve_fmu("plant"))
