@@ -21,9 +21,10 @@ used: no model parameter, no v, w, p, no derivative of the reference.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Sequence
 
+from .checks import field_type_problems
 from .funnel import XI_SAT, PerformanceFunction
 
 CHANNELS = ("d", "o", "t", "u", "q", "r")
@@ -75,11 +76,7 @@ class PpcParams:
 
     def problems(self) -> list[str]:
         """Problems with the parameters alone (no state needed); empty if none."""
-        out = []
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if not isinstance(val, (int, float)) or not math.isfinite(val):
-                out.append(f"{f.name} = {val!r} is not a finite number")
+        out = field_type_problems(self)
         if out:
             return out
         for ch in CHANNELS:
@@ -146,6 +143,14 @@ def errors(x: float, y: float, z: float, R: Sequence[float],
     return e_d, e_o, e_t, c_n
 
 
+def _inside(xi: float, ch: str, violated: list[str]) -> float:
+    """``xi`` if |xi| < 1; else +-XI_SAT, with ``ch`` appended to ``violated``."""
+    if -1.0 < xi < 1.0:
+        return xi
+    violated.append(ch)
+    return XI_SAT if xi > 0 else -XI_SAT
+
+
 class PpcLaw:
     """Evaluates eqs. (15)-(16) at one instant.
 
@@ -184,32 +189,18 @@ class PpcLaw:
         xo = e_o / ro
         xt = e_t / rt
         violated = []
-        s_d, s_o, s_t = xd_, xo, xt
-        if not -1.0 < xd_ < 1.0:
-            violated.append("d")
-            s_d = XI_SAT if xd_ > 0 else -XI_SAT
-        if not -1.0 < xo < 1.0:
-            violated.append("o")
-            s_o = XI_SAT if xo > 0 else -XI_SAT
-        if not -1.0 < xt < 1.0:
-            violated.append("t")
-            s_t = XI_SAT if xt > 0 else -XI_SAT
+        s_d = _inside(xd_, "d", violated)
+        s_o = _inside(xo, "o", violated)
+        s_t = _inside(xt, "t", violated)
         u_d = k_d * log((1.0 + s_d) / (1.0 - s_d))
         q_d = -k_t * log((1.0 + s_t) / (1.0 - s_t))
         r_d = k_o * log((1.0 + s_o) / (1.0 - s_o))
         xu = (u - u_d) / ru
         xq = (q - q_d) / rq
         xr = (r - r_d) / rr
-        s_u, s_q, s_r = xu, xq, xr
-        if not -1.0 < xu < 1.0:
-            violated.append("u")
-            s_u = XI_SAT if xu > 0 else -XI_SAT
-        if not -1.0 < xq < 1.0:
-            violated.append("q")
-            s_q = XI_SAT if xq > 0 else -XI_SAT
-        if not -1.0 < xr < 1.0:
-            violated.append("r")
-            s_r = XI_SAT if xr > 0 else -XI_SAT
+        s_u = _inside(xu, "u", violated)
+        s_q = _inside(xq, "q", violated)
+        s_r = _inside(xr, "r", violated)
         X = -k_u * log((1.0 + s_u) / (1.0 - s_u))
         M = -k_q * log((1.0 + s_q) / (1.0 - s_q))
         N = -k_r * log((1.0 + s_r) / (1.0 - s_r))

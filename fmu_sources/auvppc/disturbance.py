@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from .checks import field_type_problems
 
 WAVE_DOFS = ("X", "Y", "Z", "K", "M", "N")
 GM_SEED_OFFSET = 7919
@@ -66,14 +68,7 @@ class DisturbanceParams:
     seed: int = 1
 
     def problems(self) -> list[str]:
-        out = []
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if f.name in ("n_sines", "seed"):
-                if not isinstance(val, int) or isinstance(val, bool):
-                    out.append(f"{f.name} = {val!r} must be an integer")
-            elif not isinstance(val, (int, float)) or not math.isfinite(val):
-                out.append(f"{f.name} = {val!r} is not a finite number")
+        out = field_type_problems(self, integers=("n_sines", "seed"))
         if out:
             return out
         if self.n_sines < 0:

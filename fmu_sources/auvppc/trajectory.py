@@ -15,7 +15,9 @@ Line: ``p_d(t) = c + v_ax t a``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from .checks import field_type_problems
 
 HELIX = 0
 LINE = 1
@@ -39,14 +41,9 @@ class TrajectoryParams:
     start_z: float = 0.0
 
     def problems(self) -> list[str]:
-        out = []
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if f.name == "shape":
-                if val not in (HELIX, LINE):
-                    out.append(f"shape = {val!r} must be 0 (helix) or 1 (line)")
-            elif not isinstance(val, (int, float)) or not math.isfinite(val):
-                out.append(f"{f.name} = {val!r} is not a finite number")
+        out = field_type_problems(self, integers=("shape",))
+        if not out and self.shape not in (HELIX, LINE):
+            out.append(f"shape = {self.shape!r} must be 0 (helix) or 1 (line)")
         if out:
             return out
         if self.radius < 0:

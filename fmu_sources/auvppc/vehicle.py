@@ -8,8 +8,9 @@ Z_w; kg m^2/s for K_p, M_q, N_r.  The paper's own vehicle (its reference
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from .checks import field_type_problems
 
 MASS_NAMES = ("m_u", "m_v", "m_w", "m_p", "m_q", "m_r")
 DAMPING_NAMES = ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")
@@ -39,15 +40,16 @@ class VehicleParams:
 
     def problems(self) -> list[str]:
         """Return a list of human-readable problems; empty if admissible."""
-        out = []
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if not isinstance(val, (int, float)) or not math.isfinite(val):
-                out.append(f"{f.name} = {val!r} is not a finite number")
-            elif f.name in MASS_NAMES and not val > 0.0:
-                out.append(f"{f.name} = {val!r} must be > 0 (a mass or inertia)")
-            elif f.name in DAMPING_NAMES and not val < 0.0:
-                out.append(f"{f.name} = {val!r} must be < 0 (linear damping is dissipative)")
+        out = field_type_problems(self)
+        bad = {p.split(" = ", 1)[0] for p in out}
+        for name in MASS_NAMES:
+            val = getattr(self, name)
+            if name not in bad and not val > 0.0:
+                out.append(f"{name} = {val!r} must be > 0 (a mass or inertia)")
+        for name in DAMPING_NAMES:
+            val = getattr(self, name)
+            if name not in bad and not val < 0.0:
+                out.append(f"{name} = {val!r} must be < 0 (linear damping is dissipative)")
         return out
 
     def as_tuple(self) -> tuple[float, ...]:
