@@ -1,0 +1,163 @@
+#!/usr/bin/env python
+"""Wall time of the paper scenario in other engines beside our master, on the same FMUs.
+
+    python benchmarks/engines.py [--stop-time 200] [--repeat 1] [--engines ours-gs,ours-jacobi,...]
+                                 [--relaxed-guard]
+
+Engines (each run in a fresh Python process, so that no engine reuses
+another's loaded FMUs or imported slave modules):
+
+``ours-gs``, ``ours-jacobi``
+    :func:`cosim.master.run`, Gauss-Seidel (the paper's order) or Jacobi.
+``libcosim-ssp``
+    libcosimpy on the exported ``.ssp`` (fixed-step, ``numWorkerThreads=0``:
+    FMUs stepped in the calling thread).
+``libcosim-osp``
+    libcosimpy on the exported ``OspSystemStructure.xml`` (fixed-step, the
+    default worker-thread pool: OSP files cannot set it).
+``container``
+    ``fmpy.simulate_fmu`` on the container FMU (fmu-manipulation-toolbox,
+    sequential = Gauss-Seidel in the paper's order), communication step 10 ms,
+    internal step 1 ms.  With the shipped FMUs it fails at initialization (the
+    controller refuses the container's read-after-set, see docs/export.md);
+    ``--relaxed-guard`` rebuilds all four FMUs, in a temporary directory, from
+    a copy of fmu_sources whose template returns the held outputs instead.
+
+Every engine records pose.x/y/z and tau.X/M/N every 10 ms and the final
+peak |xi| and funnel violations.  Prints the wall time of each run (loading,
+initialization, stepping and recording), its median, microseconds per 1-ms
+step, and the ratio to ``ours-gs``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources")]
+
+ENGINES = ("ours-gs", "ours-jacobi", "libcosim-ssp", "libcosim-osp", "container")
+RECORD = ["plant.pose.x", "plant.pose.y", "plant.pose.z", "controller.tau.X", "controller.tau.M",
+          "controller.tau.N"]
+FINAL = [f"controller.xi_peak.{c}" for c in "dotuqr"] + ["controller.funnel.violations"]
+
+CHILD = r'''
+import json, sys, time
+sys.path[:0] = {paths!r}
+engine, target, stop = {engine!r}, {target!r}, {stop!r}
+record, final = {record!r}, {final!r}
+t0 = time.perf_counter()
+if engine.startswith("ours"):
+    from cosim.master import run
+    from cosim.system import load_system
+    s = load_system(target, {{"system.stop_time": stop,
+                             "system.algorithm": "jacobi" if engine == "ours-jacobi" else "gauss-seidel"}})
+    s = s.replace(record=record + final, output_interval=0.01)
+    d = run(s).data
+elif engine.startswith("libcosim"):
+    from cosim.export import run_libcosim
+    d = run_libcosim(target, stop, record + final, 0.01)
+else:
+    import fmpy
+    d = fmpy.simulate_fmu(target, stop_time=stop, output_interval=0.01, output=record + final)
+wall = time.perf_counter() - t0
+print("RESULT " + json.dumps({{"wall": wall, "final": {{n: float(d[n][-1]) for n in final}}}}))
+'''
+
+
+def relaxed_fmus(dest: Path) -> Path:
+    """The four FMUs built from a copy of fmu_sources whose template returns the held
+    outputs when they are read after a set (instead of raising); for the container only."""
+    import shutil
+
+    import cosim.build as build
+
+    src = dest / "src"
+    shutil.copytree(build.SOURCES, src, ignore=shutil.ignore_patterns("__pycache__"))
+    tpl = src / "auvppc_fmi" / "__init__.py"
+    text = tpl.read_text()
+    guard = "elif self._dirty and self.FEEDTHROUGH and self._phase == STEP:"
+    if text.count(guard) != 1:
+        raise SystemExit("relaxed guard: the template's read-after-set guard was not found; update this script")
+    tpl.write_text(text.replace(guard, "elif False:  # relaxed: return the held outputs"))
+    saved = build.SOURCES
+    build.SOURCES = src
+    try:
+        build.build_all(dest / "fmus", force=True)
+    finally:
+        build.SOURCES = saved
+    return dest / "fmus"
+
+
+def prepare(engine: str, scenario: Path, work: Path, relaxed: bool) -> str:
+    from cosim.export import write_container, write_osp, write_ssp
+    from cosim.system import load_system
+
+    if engine.startswith("ours"):
+        return str(scenario)
+    s = load_system(scenario)
+    if engine == "libcosim-ssp":
+        return str(write_ssp(s, work / "ssp"))
+    if engine == "libcosim-osp":
+        return str(write_osp(s, work / "osp")[0])
+    if relaxed:
+        s = load_system(scenario, fmu_dir=relaxed_fmus(work / "relaxed"))
+    return str(write_container(s, work / "container"))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "cosim" / "scenarios" / "paper.toml"))
+    ap.add_argument("--stop-time", type=float, default=200.0)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--engines", default=",".join(ENGINES))
+    ap.add_argument("--relaxed-guard", action="store_true", help="container: FMUs with the relaxed guard")
+    args = ap.parse_args(argv)
+
+    from cosim.build import DEFAULT_DEST, ensure_built
+
+    ensure_built(DEFAULT_DEST)
+    engines = [e for e in args.engines.split(",") if e]
+    unknown = set(engines) - set(ENGINES)
+    if unknown:
+        raise SystemExit(f"unknown engines {sorted(unknown)}; use {', '.join(ENGINES)}")
+    steps = round(args.stop_time / 0.001)
+    medians: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="engines-") as tmp:
+        work = Path(tmp)
+        for engine in engines:
+            target = prepare(engine, Path(args.scenario), work, args.relaxed_guard)
+            walls, final, error = [], {}, ""
+            for _ in range(args.repeat):
+                code = CHILD.format(paths=[str(ROOT), str(ROOT / "fmu_sources")], engine=engine, target=target,
+                                    stop=args.stop_time, record=RECORD, final=FINAL)
+                cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+                line = next((ln for ln in cp.stdout.splitlines() if ln.startswith("RESULT ")), None)
+                if cp.returncode or line is None:
+                    tail = (cp.stderr or cp.stdout).strip().splitlines()[-3:]
+                    error = " | ".join(tail)
+                    break
+                out = json.loads(line[7:])
+                walls.append(out["wall"])
+                final = out["final"]
+            if error:
+                print(f"{engine:14s} FAILED: {error}")
+                continue
+            med = statistics.median(walls)
+            medians[engine] = med
+            ratio = f"{med / medians['ours-gs']:5.2f}x ours-gs" if "ours-gs" in medians else ""
+            peaks = " ".join(f"{k.split('.')[-1]}={v:.3f}" for k, v in final.items() if "xi_peak" in k)
+            print(f"{engine:14s} {med:7.2f} s  {med / steps * 1e6:6.1f} us/step  {ratio:16s} "
+                  f"(runs: {', '.join(f'{w:.2f}' for w in walls)})  peak|xi|: {peaks}  "
+                  f"violations={final['controller.funnel.violations']:.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
