@@ -95,7 +95,7 @@ PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
 #: share one interpreter and its GIL, so libcosim's worker threads cannot step
 #: them in parallel; its pool busy-waits (``std::this_thread::yield``) while
 #: the GIL holder works.  0 threads: libcosim steps them in the calling thread
-#: (measured here: about 6x faster than the default pool on 2 cores).
+#: (measured here: 4-6x faster than the default pool on 2 cores).
 LIBCOSIM_WORKER_THREADS = 0
 _SSC_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
               "Enumeration": "Integer"}
@@ -612,45 +612,53 @@ def run_libcosim(path: Union[str, Path], stop_time: float, variables: Sequence[s
         raise RuntimeError(f"libcosim cannot load {p}: {exc}") from None
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
-    columns: list[tuple[str, int, int, CosimVariableType]] = []
-    problems = []
-    cache: dict[str, dict[str, Any]] = {}
-    for full in variables:
-        comp, _, var = full.partition(".")
-        if comp not in cache:
-            idx = ex.slave_index_from_instance_name(comp)
-            if idx is None or idx < 0:
-                problems.append(f"no simulator {comp!r}")
-                cache[comp] = {}
+    readers: dict = {}
+    try:
+        columns: list[tuple[str, int, int, CosimVariableType]] = []
+        problems = []
+        cache: dict[str, dict[str, Any]] = {}
+        for full in variables:
+            comp, _, var = full.partition(".")
+            if comp not in cache:
+                idx = ex.slave_index_from_instance_name(comp)
+                if idx is None or idx < 0:
+                    problems.append(f"no simulator {comp!r}")
+                    cache[comp] = {}
+                    continue
+                cache[comp] = {v.name.decode(): (idx, v) for v in ex.slave_variables(idx)}
+            if var not in cache[comp]:
+                problems.append(f"no variable {full!r}")
                 continue
-            cache[comp] = {v.name.decode(): (idx, v) for v in ex.slave_variables(idx)}
-        if var not in cache[comp]:
-            problems.append(f"no variable {full!r}")
-            continue
-        idx, v = cache[comp][var]
-        columns.append((full, idx, v.reference, CosimVariableType(v.type)))
-    if problems:
-        raise RuntimeError(f"{p}: " + "; ".join(problems))
-    every = 1 if output_interval is None else max(1, round(output_interval / h))
-    n_steps = round((stop_time - t0) / h)
-    n_rows = n_steps // every
-    kinds = {CosimVariableType.REAL: "f8", CosimVariableType.INTEGER: "i4", CosimVariableType.BOOLEAN: "?"}
-    dtype = [("time", "f8")] + [(c[0], kinds.get(c[3], "f8")) for c in columns]
-    data = np.zeros(n_rows, dtype=dtype)
-    groups: dict[tuple[int, CosimVariableType], list[tuple[str, int]]] = {}
-    for name, idx, ref, typ in columns:
-        groups.setdefault((idx, typ), []).append((name, ref))
-    readers = {CosimVariableType.REAL: obs.last_real_values, CosimVariableType.INTEGER: obs.last_integer_values,
-               CosimVariableType.BOOLEAN: obs.last_boolean_values}
-    for r in range(n_rows):
-        if not ex.step(every):
-            raise RuntimeError(f"{p}: libcosim step failed before t = {(r + 1) * every * h!r} s: "
-                               f"{get_last_error_message()}")
-        data["time"][r] = ex.status().current_time / 1e9
-        for (idx, typ), items in groups.items():
-            values = readers[typ](idx, [ref for _, ref in items])
-            for (name, _), val in zip(items, values):
-                data[name][r] = val
+            idx, v = cache[comp][var]
+            columns.append((full, idx, v.reference, CosimVariableType(v.type)))
+        if problems:
+            raise RuntimeError(f"{p}: " + "; ".join(problems))
+        every = 1 if output_interval is None else max(1, round(output_interval / h))
+        n_steps = round((stop_time - t0) / h)
+        n_rows = n_steps // every
+        kinds = {CosimVariableType.REAL: "f8", CosimVariableType.INTEGER: "i4", CosimVariableType.BOOLEAN: "?"}
+        dtype = [("time", "f8")] + [(c[0], kinds.get(c[3], "f8")) for c in columns]
+        data = np.zeros(n_rows, dtype=dtype)
+        groups: dict[tuple[int, CosimVariableType], list[tuple[str, int]]] = {}
+        for name, idx, ref, typ in columns:
+            groups.setdefault((idx, typ), []).append((name, ref))
+        readers.update({CosimVariableType.REAL: obs.last_real_values,
+                        CosimVariableType.INTEGER: obs.last_integer_values,
+                        CosimVariableType.BOOLEAN: obs.last_boolean_values})
+        for r in range(n_rows):
+            if not ex.step(every):
+                raise RuntimeError(f"{p}: libcosim step failed before t = {(r + 1) * every * h!r} s: "
+                                   f"{get_last_error_message()}")
+            data["time"][r] = ex.status().current_time / 1e9
+            for (idx, typ), items in groups.items():
+                values = readers[typ](idx, [ref for _, ref in items])
+                for (name, _), val in zip(items, values):
+                    data[name][r] = val
+    finally:
+        # Free the execution now, even after an error: with a thread pool (OSP files)
+        # its workers busy-wait until the execution is destroyed.
+        readers.clear()
+        del ex, obs
     return data
 
 
