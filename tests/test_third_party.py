@@ -11,7 +11,7 @@ initialization.
   measured here about 1e-11).  The residual comes from libcosim's time:
   integer nanoseconds, so it passes ``t_k = k*1e6 ns / 1e9`` and
   ``h = t_{k+1} - t_k`` where we pass ``t0 + k*h`` and ``h``; both differ
-  from ours by a few ulps (up to 3e-15 s over 20 s).  The full 200 s keep the
+  from ours by a few ulps (up to 3.6e-15 s over 20 s).  The full 200 s keep the
   funnel.  libcosim needs no help to initialize the controller: it iterates
   set/get in initialization mode, where our FMUs already give their outputs
   from their parameters, so the controller leaves initialization with the
