@@ -2,7 +2,6 @@
 """Wall time of the paper scenario in other engines beside our master, on the same FMUs.
 
     python benchmarks/engines.py [--stop-time 200] [--repeat 1] [--engines ours-gs,ours-jacobi,...]
-                                 [--relaxed-guard]
 
 Engines (each run in a fresh Python process, so that no engine reuses
 another's loaded FMUs or imported slave modules):
@@ -18,10 +17,7 @@ another's loaded FMUs or imported slave modules):
 ``container``
     ``fmpy.simulate_fmu`` on the container FMU (fmu-manipulation-toolbox,
     sequential = Gauss-Seidel in the paper's order), communication step 10 ms,
-    internal step 1 ms.  With the shipped FMUs it fails at initialization (the
-    controller refuses the container's read-after-set, see docs/export.md);
-    ``--relaxed-guard`` rebuilds all four FMUs, in a temporary directory, from
-    a copy of fmu_sources whose template returns the held outputs instead.
+    internal step 1 ms.
 
 Every engine records pose.x/y/z and tau.X/M/N every 10 ms and the final
 peak |xi| and funnel violations.  Prints the wall time of each run (loading,
@@ -71,31 +67,7 @@ print("RESULT " + json.dumps({{"wall": wall, "final": {{n: float(d[n][-1]) for n
 '''
 
 
-def relaxed_fmus(dest: Path) -> Path:
-    """The four FMUs built from a copy of fmu_sources whose template returns the held
-    outputs when they are read after a set (instead of raising); for the container only."""
-    import shutil
-
-    import cosim.build as build
-
-    src = dest / "src"
-    shutil.copytree(build.SOURCES, src, ignore=shutil.ignore_patterns("__pycache__"))
-    tpl = src / "auvppc_fmi" / "__init__.py"
-    text = tpl.read_text()
-    guard = "elif self._dirty and self.FEEDTHROUGH and self._phase == STEP:"
-    if text.count(guard) != 1:
-        raise SystemExit("relaxed guard: the template's read-after-set guard was not found; update this script")
-    tpl.write_text(text.replace(guard, "elif False:  # relaxed: return the held outputs"))
-    saved = build.SOURCES
-    build.SOURCES = src
-    try:
-        build.build_all(dest / "fmus", force=True)
-    finally:
-        build.SOURCES = saved
-    return dest / "fmus"
-
-
-def prepare(engine: str, scenario: Path, work: Path, relaxed: bool) -> str:
+def prepare(engine: str, scenario: Path, work: Path) -> str:
     from cosim.export import write_container, write_osp, write_ssp
     from cosim.system import load_system
 
@@ -106,8 +78,6 @@ def prepare(engine: str, scenario: Path, work: Path, relaxed: bool) -> str:
         return str(write_ssp(s, work / "ssp"))
     if engine == "libcosim-osp":
         return str(write_osp(s, work / "osp")[0])
-    if relaxed:
-        s = load_system(scenario, fmu_dir=relaxed_fmus(work / "relaxed"))
     return str(write_container(s, work / "container"))
 
 
@@ -117,7 +87,6 @@ def main(argv=None) -> int:
     ap.add_argument("--stop-time", type=float, default=200.0)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--engines", default=",".join(ENGINES))
-    ap.add_argument("--relaxed-guard", action="store_true", help="container: FMUs with the relaxed guard")
     args = ap.parse_args(argv)
 
     from cosim.build import DEFAULT_DEST, ensure_built
@@ -132,7 +101,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="engines-") as tmp:
         work = Path(tmp)
         for engine in engines:
-            target = prepare(engine, Path(args.scenario), work, args.relaxed_guard)
+            target = prepare(engine, Path(args.scenario), work)
             walls, final, error = [], {}, ""
             for _ in range(args.repeat):
                 code = CHILD.format(paths=[str(ROOT), str(ROOT / "fmu_sources")], engine=engine, target=target,

@@ -481,11 +481,10 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
     - every output of every component is a container output named
       ``<component>.<variable>``, the column names of :class:`cosim.master.Result`.
 
-    Known limitation: right after initialization the container's runtime sets
-    every embedded FMU's inputs and reads its outputs without ``fmi2DoStep``.
-    The project's controller (direct feedthrough) refuses such a read with
-    ``fmi2Fatal`` (template status policy), so a container holding it fails
-    in ``fmi2ExitInitializationMode``; a warning says so.  See docs/export.md.
+    Right after initialization the container's runtime sets every embedded
+    FMU's inputs and reads its outputs without ``fmi2DoStep``; the project's
+    controller (direct feedthrough) answers with the law on those inputs at
+    the current communication point, so this is harmless.
 
     Returns
     -------
@@ -503,14 +502,6 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
         execution_order(res) if sequential else list(system.component_names))
     init = initialization_order(res)
     names = _embedded_names(res)
-    for c in system.components:
-        md = res.descriptions[c.name]
-        if (md.generationTool or "").startswith("PythonFMU") and any(res.feedthrough(c.name).values()):
-            log.warning("%s: %s (%s) has direct feedthrough; if its slave refuses outputs read after inputs "
-                        "were set without fmi2DoStep (the project's template does), the container fails at "
-                        "initialization: its runtime does such a read once after initialization "
-                        "(docs/export.md)", system.location, c.name, Path(res.fmus[c.name]).name)
-
     class _Container(FMUContainer):
         def initialization_order(self, fmu_rank: dict[str, int]) -> list[int]:
             return [fmu_rank[names[c]] for c in init]

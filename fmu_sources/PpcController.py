@@ -5,7 +5,9 @@ sway, heave or roll: the paper's point) and the desired position only (no
 derivative of the reference).  In ``doStep(t_k, h)`` it evaluates the law on
 the inputs at t_k and holds the wrench over [t_k, t_k + h] (sample and hold);
 under a Gauss-Seidel master that steps it before the plant, the plant
-integrates [t_k, t_k + h] with the wrench of the state at t_k.
+integrates [t_k, t_k + h] with the wrench of the state at t_k.  Outputs read
+after new inputs are set (before the ``doStep``) are the law on those inputs
+at t_k (direct feedthrough); the funnel bookkeeping happens in ``doStep``.
 
 Funnel exit (|xi| >= 1 at a communication point): with ``strict`` the step is
 discarded with an error; otherwise xi is saturated at +-(1 - 1e-3) for the
@@ -86,18 +88,24 @@ class PpcController(Fmi2Slave):
         return self._law.evaluate(t - self._t_start, v[0], v[1], v[2], R, v[12], v[13], v[14],
                                   v[15], v[16], v[17])
 
-    def _write(self, out):
+    def _write(self, out, track: bool = True):
+        """Write the law's outputs; ``track`` also updates the running peaks."""
         tau, err, cmd, xi, rho, violated = out
         v = self._v
         v[_OUT0:_OUT0 + 21] = tau + err + cmd + xi + rho
-        pk = self._peak
-        for i in range(6):
-            a = abs(xi[i])
-            if a > pk[i]:
-                pk[i] = a
-        v[_OUT0 + 21:_OUT0 + 27] = pk
+        if track:
+            pk = self._peak
+            for i in range(6):
+                a = abs(xi[i])
+                if a > pk[i]:
+                    pk[i] = a
+            v[_OUT0 + 21:_OUT0 + 27] = pk
         v[_OUT0 + 27] = not violated
         v[_OUT0 + 28] = self._violations
+
+    def _refresh_outputs(self):
+        # outputs read after a set: the law on the new inputs at the current time, no bookkeeping
+        self._write(self._evaluate(self._t), track=False)
 
     def _init_outputs(self):
         try:

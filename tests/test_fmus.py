@@ -397,8 +397,7 @@ def test_non_finite_input_discards_the_step_naming_the_input(models, model, name
         assert i.step(0.0, 0.01) == DISCARD
         assert i.errors == [f"{model} '{i.name}': input {name} = {bad!r} is not finite; inputs must be finite numbers"]
         assert i.set({name: good[name]}) == OK                 # still usable, time did not move
-        if model == "AuvPlant":                                # (the controller's outputs read after
-            assert i.get(m.outputs) == before                  # a set are refused: feedthrough)
+        assert i.get(m.outputs) == before                      # the good inputs again: same outputs
         assert i.step(0.0, 0.01) == OK
 
 
@@ -535,3 +534,18 @@ def test_funnel_exit_saturates_counts_episodes_and_logs_each_once(models):
         assert len(back) == 2 and all("back inside the funnel" in b for b in back)
         assert not i.errors
         assert i.get1("xi_peak.r") == pytest.approx(5.0 / (2.9 * math.exp(-0.05) + 0.1), rel=1e-12)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_controller_outputs_read_after_a_non_finite_input_stay_finite(models, bad):
+    """Direct feedthrough recomputes outputs on a read after a set, but never
+    from a non-finite input: the held outputs stay, an error is logged, and the
+    next doStep refuses."""
+    m = models["PpcController"]
+    with Instance(m) as i:
+        assert i.init({}, PAPER_START) == OK
+        before = i.get(m.outputs)
+        assert i.set({"pose.x": bad}) == OK
+        assert i.get(m.outputs) == before
+        assert any("outputs not recomputed: input pose.x" in e for e in i.errors), i.errors
+        assert i.step(0.0, 0.01) == DISCARD

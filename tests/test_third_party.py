@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -42,7 +41,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import cosim.build as build
 from cosim.export import run_libcosim, write_container, write_osp, write_ssp
 from cosim.master import run
 from cosim.system import load_system
@@ -61,7 +59,6 @@ RTOL = 1e-9
 PERTURBED = {"controller.rho_o_0": 0.85, "controller.rho_r_0": 3.25, "controller.k_d": 4.5,
              "disturbance.seed": 7, "disturbance.amp_max": 0.8, "plant.x0": -64.5, "plant.m_u": 210.0,
              "reference.radius": 49.5}
-GUARD = "outputs read after inputs were set without fmi2DoStep in between"
 
 
 def _system(fmu_dir, stop: float, algorithm: str, overrides=None):
@@ -171,50 +168,15 @@ def simulate_container(fmu: Path, stop: float, outputs, work: Path, interval: fl
 
 
 @pytest.fixture(scope="module")
-def relaxed_fmu_dir(tmp_path_factory):
-    """The four FMUs rebuilt from a copy of fmu_sources whose template returns the held
-    outputs when they are read after a set (instead of raising): the only change."""
-    root = tmp_path_factory.mktemp("relaxed")
-    src = root / "src"
-    shutil.copytree(build.SOURCES, src, ignore=shutil.ignore_patterns("__pycache__"))
-    tpl = src / "auvppc_fmi" / "__init__.py"
-    text = tpl.read_text()
-    guard = "elif self._dirty and self.FEEDTHROUGH and self._phase == STEP:"
-    assert text.count(guard) == 1, "the template's read-after-set guard moved; update this fixture"
-    tpl.write_text(text.replace(guard, "elif False:  # relaxed for the container test"))
-    saved = build.SOURCES
-    build.SOURCES = src
-    try:
-        build.build_all(root / "fmus", force=True)
-    finally:
-        build.SOURCES = saved
-    return root / "fmus"
-
-
-@pytest.fixture(scope="module")
 def gs20(fmu_dir):
     """Our Gauss-Seidel master (the paper's order), 20 s, every 10 ms."""
     return _ours(_system(fmu_dir, 20.0, "gauss-seidel"), COLUMNS + FUNNEL)
 
 
-def test_container_with_the_shipped_fmus(fmu_dir, tmp_path, gs20):
-    fmu = write_container(_system(fmu_dir, 20.0, "gauss-seidel"), tmp_path)
-    try:   # a short run with the FMUs' messages, to know why it fails
-        simulate_container(fmu, 0.05, COLUMNS, tmp_path, debug=True)
-    except ContainerRunError as exc:
-        if GUARD in str(exc):
-            pytest.xfail("the container reads the controller's outputs right after setting its inputs, "
-                         "which the shipped template refuses (fatal); see docs/export.md")
-        raise
-    c = simulate_container(fmu, 20.0, COLUMNS, tmp_path)
-    rel = relative_differences(c, gs20, COLUMNS)
-    assert max(rel.values()) <= 1e-12, rel
-
-
 @pytest.mark.slow
-def test_container_reproduces_our_gauss_seidel_master_and_keeps_the_funnel(relaxed_fmu_dir, tmp_path, gs20):
+def test_container_reproduces_our_gauss_seidel_master_and_keeps_the_funnel(fmu_dir, tmp_path, gs20):
     # One 200-s run: the first 20 s against our master, the end for the funnel.
-    fmu = write_container(_system(relaxed_fmu_dir, 200.0, "gauss-seidel"), tmp_path)
+    fmu = write_container(_system(fmu_dir, 200.0, "gauss-seidel"), tmp_path)
     c = simulate_container(fmu, 200.0, COLUMNS + FUNNEL, tmp_path)
     assert len(c) == 20001 and c["time"][-1] == pytest.approx(200.0, abs=1e-9)
     head = c[:len(gs20)]
@@ -228,16 +190,16 @@ def test_container_reproduces_our_gauss_seidel_master_and_keeps_the_funnel(relax
     assert c["controller.funnel.violations"][-1] == 0
 
 
-def test_container_parallel_mode_reproduces_our_jacobi_master(relaxed_fmu_dir, tmp_path, jacobi20):
-    fmu = write_container(_system(relaxed_fmu_dir, 2.0, "jacobi"), tmp_path)
+def test_container_parallel_mode_reproduces_our_jacobi_master(fmu_dir, tmp_path, jacobi20):
+    fmu = write_container(_system(fmu_dir, 2.0, "jacobi"), tmp_path)
     c = simulate_container(fmu, 2.0, COLUMNS, tmp_path)
     rel = relative_differences(c, jacobi20[:201], COLUMNS)
     _report("container (parallel) vs our Jacobi master, 2 s", rel)
     assert max(rel.values()) <= 1e-12, rel
 
 
-def test_container_applies_every_scenario_parameter(relaxed_fmu_dir, fmu_dir, tmp_path):
-    s = _system(relaxed_fmu_dir, 0.5, "gauss-seidel", PERTURBED)
+def test_container_applies_every_scenario_parameter(fmu_dir, tmp_path):
+    s = _system(fmu_dir, 0.5, "gauss-seidel", PERTURBED)
     fmu = write_container(s, tmp_path)
     c = simulate_container(fmu, 0.5, COLUMNS + ["controller.rho.o", "controller.rho.r", "controller.rho.d"],
                            tmp_path)

@@ -17,9 +17,14 @@ can crash the host):
   reset to a saved state).
 - ``exitInitializationMode`` with impossible parameters or inadmissible
   initial conditions, setting an output or a fixed parameter after
-  initialization, reading direct-feedthrough outputs after setting inputs
-  without a ``doStep``, or an unknown value reference raise, which pythonfmu
+  initialization, or an unknown value reference raise, which pythonfmu
   reports as ``fmi2Fatal`` with the message.
+
+Reading outputs after setting inputs without a ``doStep`` is legal FMI 2.0:
+a model with direct feedthrough (``FEEDTHROUGH``, the controller) recomputes
+them from the new inputs at the current communication point (no state
+advances, no funnel bookkeeping); the others return their outputs at the
+current time, on which new inputs act only in the next ``doStep``.
 """
 
 from __future__ import annotations
@@ -284,18 +289,24 @@ class AuvFmuBase(_PyFmuSlave):
             self._error(f"step [{current_time!r}, {current_time + step_size!r}] goes past "
                         f"stopTime = {stop!r} set in fmi2SetupExperiment")
             return False
-        v = self._v
-        for i in range(self._in_slice.start, self._in_slice.stop):
-            x = v[i]
-            if not (x - x == 0.0):
-                self._error(f"input {self.VARIABLES[i].name} = {x!r} is not finite; "
-                            f"inputs must be finite numbers")
-                return False
+        bad = self._non_finite_input()
+        if bad is not None:
+            self._error(f"input {bad} is not finite; inputs must be finite numbers")
+            return False
         ok = self._step_model(current_time, step_size)
         if ok:
             self._t = current_time + step_size
             self._dirty = False
         return bool(ok)
+
+    def _non_finite_input(self) -> str | None:
+        """``"name = value"`` of the first non-finite Real input, or None."""
+        v = self._v
+        for i in range(self._in_slice.start, self._in_slice.stop):
+            x = v[i]
+            if not (x - x == 0.0):
+                return f"{self.VARIABLES[i].name} = {x!r}"
+        return None
 
     # -- getters and setters (fast paths) ------------------------------------
     def _check_get(self, vrs, kind: str) -> None:
@@ -305,9 +316,16 @@ class AuvFmuBase(_PyFmuSlave):
         if self._phase == INIT:
             self._init_outputs()
         elif self._dirty and self.FEEDTHROUGH and self._phase == STEP:
-            raise RuntimeError(f"{self.modelName} '{self.instance_name}': outputs read after inputs were set "
-                               f"without fmi2DoStep in between; their values would be stale (outputs depend "
-                               f"on inputs); call fmi2DoStep first")
+            # Direct feedthrough (declared in ModelStructure): outputs read after new inputs
+            # reflect those inputs at the current communication point, as FMI 2.0 allows and
+            # container masters (fmu-manipulation-toolbox, fmpy) rely on.
+            bad = self._non_finite_input()
+            if bad is None:
+                self._refresh_outputs()
+                self._dirty = False
+            else:  # never compute from (or output) NaN: keep the held outputs; doStep will refuse
+                self._error(f"outputs not recomputed: input {bad} is not finite; they keep the values of "
+                            f"the last communication point")
 
     def _check_set(self, vrs, kind: str) -> None:
         allowed = (self._kind_step_settable if self._phase == STEP else self._kind_init_settable)[kind]
@@ -393,6 +411,10 @@ class AuvFmuBase(_PyFmuSlave):
 
     def _init_outputs(self) -> None:
         """In initialization mode: write provisional outputs from parameters/inputs."""
+
+    def _refresh_outputs(self) -> None:
+        """Step mode, FEEDTHROUGH only: recompute the outputs from the inputs just set,
+        at the current communication point, without advancing any state."""
 
     def _step_model(self, t: float, h: float) -> bool:
         raise NotImplementedError

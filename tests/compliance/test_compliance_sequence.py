@@ -167,12 +167,15 @@ CASES = {
 
 #: getReal after setReal without doStep: model-specific by design.
 GET_AFTER_SET = {
-    # direct feedthrough: the outputs would be stale -> refused (fatal, the only error pythonfmu can return)
+    # direct feedthrough (legal in FMI 2.0): the outputs follow the new inputs at once, at the
+    # current communication point; the doStep that follows evaluates the same law on them
     "PpcController": (
-        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set(sc.inputs(0.01)))\n"
-        "try:\n    i.get(m.outputs[:1]); rec(0)\nexcept Exception as exc:\n    rec(exc.status)",
-        [OK, OK, OK, FATAL], ["outputs read after inputs were set without fmi2DoStep in between",
-                              "call fmi2DoStep first"]),
+        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); held = i.get(m.outputs[:9])\n"
+        "new = {k: v + (0.5 if k == 'pose.x' else 0.0) for k, v in sc.inputs(0.01).items()}\n"
+        "rec(i.set(new)); fresh = i.get(m.outputs[:9]); again = i.get(m.outputs[:9])\n"
+        "rec(i.step(0.01, 0.01)); stepped = i.get(m.outputs[:9])\n"
+        "RESULT['unchanged'] = fresh == again and fresh == stepped; RESULT['moved'] = fresh != held",
+        [OK, OK, OK, OK], []),
     # no feedthrough: outputs are the state at the current time; new inputs act in the next doStep
     "AuvPlant": (
         "rec(sc.start(i)); rec(i.step(0.0, 0.01)); before = i.get(m.outputs)\n"
@@ -238,5 +241,5 @@ def test_call_out_of_order_gives_an_error_status_and_no_crash(out_of_order, mode
             assert hits[0].startswith(f"{model.name} '{r['name']}': ")
     else:
         assert r["errors"] == []
-    if case == "getReal after setReal without doStep" and model.name == "AuvPlant":
+    if case == "getReal after setReal without doStep" and model.name in ("AuvPlant", "PpcController"):
         assert r["unchanged"] and r["moved"]
