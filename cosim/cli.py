@@ -5,7 +5,7 @@
                         [--out DIR]
     python -m cosim list
     python -m cosim info FMU
-    python -m cosim export SCENARIO --format ssp|osp|container --out DIR
+    python -m cosim export SCENARIO --format ssp|osp|container --out DIR [--algorithm A] [--set ...]
     python -m cosim verify [SCENARIO] [--stop-time T] [--out DIR]
 """
 
@@ -201,7 +201,10 @@ def cmd_info(args) -> int:
 def cmd_export(args) -> int:
     from .export import export
 
-    paths = export(scenario_path(args.scenario), args.format, Path(args.out))
+    over = _parse_sets(args.set)
+    if args.algorithm:
+        over["system.algorithm"] = args.algorithm
+    paths = export(scenario_path(args.scenario), args.format, Path(args.out), overrides=over or None)
     for p in paths:
         print(p)
     return 0
@@ -233,6 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("scenario")
     e.add_argument("--format", choices=("ssp", "osp", "container"), required=True)
     e.add_argument("--out", required=True)
+    e.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"))
+    e.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE", help="override a parameter (repeatable)")
     e.set_defaults(func=cmd_export)
     v = sub.add_parser("verify", help="convergence and step-limit studies against the continuous reference")
     v.add_argument("scenario", nargs="?", default="paper")
