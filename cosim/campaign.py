@@ -1522,7 +1522,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: the spec's, 2)")
     parser.add_argument("--seed", type=int, default=None, help="sampling seed (same seed, same rows)")
     parser.add_argument("--out", default=None, help="output directory (default: artifacts/campaigns/<name>)")
-    parser.add_argument("--show-spec", action="store_true", help="print the campaign spec (TOML) and exit")
+    parser.add_argument("--show-spec", action="store_true",
+                        help="print the campaign spec as written (TOML, before --runs etc.) and exit")
     parser.add_argument("--report-only", action="store_true",
                         help="rebuild summary.json, campaign.md and map.png from the campaign.csv in the output "
                              "directory, without running (same spec options as the run)")
@@ -1562,10 +1563,9 @@ def main(args: argparse.Namespace) -> int:
     try:
         spec = _spec_from_args(args)
         if getattr(args, "show_spec", False):
-            key = args.spec if args.spec in BUILTIN_SPECS else (args.scenario if args.scenario in BUILTIN_SPECS
-                                                                 else None)
-            print(BUILTIN_SPECS[key] if key else Path(args.spec).read_text(encoding="utf-8")
-                  if args.spec else BUILTIN_SPECS["model-uncertainty"], end="")
+            name = args.spec or (args.scenario if args.scenario in BUILTIN_SPECS else "model-uncertainty")
+            text = BUILTIN_SPECS.get(name)
+            print(text if text is not None else Path(name).read_text(encoding="utf-8"), end="")
             return 0
         out = Path(args.out) if args.out else DEFAULT_OUT / spec.name
         if getattr(args, "report_only", False):
