@@ -7,6 +7,7 @@
     python -m cosim info FMU
     python -m cosim export SCENARIO --format ssp|osp|container --out DIR [--algorithm A] [--set ...]
     python -m cosim verify [SCENARIO] [--stop-time T] [--out DIR]
+    python -m cosim campaign [NAME|SCENARIO] [--spec FILE.toml] [--runs N] [--workers 2] [--out DIR]
 """
 
 from __future__ import annotations
@@ -216,6 +217,12 @@ def cmd_verify(args) -> int:
     return verify_main(args)
 
 
+def cmd_campaign(args) -> int:
+    from .campaign import main as campaign_main
+
+    return campaign_main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m cosim", description="AUV prescribed performance co-simulation")
     ap.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -245,6 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", default=str(ARTIFACTS / "verification"))
     v.add_argument("--quick", action="store_true", help="a reduced study for smoke tests")
     v.set_defaults(func=cmd_verify)
+    from .campaign import add_arguments as campaign_arguments
+
+    c = sub.add_parser("campaign", help="robustness campaign over perturbed parameters (docs/campaigns.md)")
+    campaign_arguments(c)
+    c.set_defaults(func=cmd_campaign)
     return ap
 
 

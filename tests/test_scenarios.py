@@ -195,3 +195,9 @@ def test_master_runs_fmus_stored_under_spaces_and_non_ascii(fmu_dir, tmp_path):
     ref = run(load_system(SCENARIOS / "paper.toml", fmu_dir=fmu_dir).replace(stop_time=0.5))
     assert (res.data["plant.pose.x"] == ref.data["plant.pose.x"]).all()
     assert "ü" in str(system.resolve_fmu("plant"))
+
+
+def test_cli_campaign_is_wired(capsys):
+    assert cli_main(["campaign", "munk-boundary", "--show-spec"]) == 0
+    out = capsys.readouterr().out
+    assert "m_u" in out and "grid" in out
