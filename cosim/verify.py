@@ -1050,6 +1050,8 @@ def _substep_rows(config, conv_specs, sub_specs, fixed_specs, runs, ref, T):
 
 
 def _limit_rows(config, searches, probe_runs, refs, limit_T):
+    from .reference import ReferenceConfig
+
     limits, margins = [], []
     for (scen, alg), s in searches.items():
         probes = probe_runs[(scen, alg)]
@@ -1062,9 +1064,7 @@ def _limit_rows(config, searches, probe_runs, refs, limit_T):
         if lo is not None and hi is not None and f_hold is not None and limit_T[scen] >= FINDINGS_HORIZON:
             agrees = bool(f_hold - 1e-12 <= lo < f_fail - 1e-12)
         ref = refs.get(scen)
-        system, roles = _load(scen, None)
-        from .reference import ReferenceConfig
-
+        system, _ = _load(scen, None)
         cfg = ReferenceConfig.from_overrides(**reference_parameters(system))
         op = at_lo or next((o for o in probes.values() if o.holds), None)
         xi_d = op.late_peak_xi.get("d", 0.0) if op else 0.0
@@ -1503,8 +1503,13 @@ def main(args) -> int:
     stop = getattr(args, "stop_time", None)
     cfg = StudyConfig.quick_config(scenario, stop) if getattr(args, "quick", False) else \
         StudyConfig(scenario=scenario, stop_time=stop)
-    if scenario_label(scenario) not in cfg.limit_scenarios and not cfg.quick:
-        cfg = replace(cfg, limit_scenarios=cfg.limit_scenarios + (scenario,))
+    try:
+        known = {scenario_file(x).resolve() for x in cfg.limit_scenarios}
+        if not cfg.quick and scenario_file(scenario).resolve() not in known:
+            cfg = replace(cfg, limit_scenarios=cfg.limit_scenarios + (scenario,))
+    except FileNotFoundError as exc:
+        print(f"cosim {exc}", file=sys.stderr)
+        return 2
     env = os.environ.get("COSIM_FMU_DIR")
     fmu_dir = ensure_built(Path(env) if env else DEFAULT_DEST)
     out = Path(getattr(args, "out", None) or (DEFAULT_DEST.parent / "verification"))
@@ -1515,7 +1520,7 @@ def main(args) -> int:
     try:
         res = run_study(cfg, out, fmu_dir=fmu_dir, progress=say)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"cosim verify: {exc}", file=sys.stderr)
+        print(f"cosim {exc}", file=sys.stderr)
         return 2
     print("\n".join(_verdict_lines(res)))
     print(f"wall time {res.wall_time:.0f} s; written to {out}: "
