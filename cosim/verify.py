@@ -47,9 +47,10 @@ recorded pose and desired position at t_k, eqs. (11)-(14).
 
 The runs are independent, so they go to :data:`WORKERS` worker processes
 (spawn context); each worker extracts the FMUs once.  The default study
-(T = 200 s, the paper's full horizon) took 9 min 23 s on the project's
-2-core machine while other processes kept its load average at 3 to 4;
-``--quick`` takes about 15 s (docs/verification.md).
+(T = 200 s, the paper's full horizon) took 5 min 36 s on the project's
+2-core machine when it was nearly idle, and 9 min 23 s while other processes
+kept its load average at 3 to 4; ``--quick`` takes about 15 s
+(docs/verification.md).
 """
 
 from __future__ import annotations
