@@ -125,12 +125,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+import tomllib
 
 import numpy as np
+
+from . import scenarios
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +140,6 @@ __all__ = [
 ]
 
 _ROOT = Path(__file__).resolve().parent.parent
-SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_OUT = _ROOT / "artifacts" / "campaigns"
 
 CHANNELS = ("d", "o", "t", "u", "q", "r")
@@ -302,8 +300,9 @@ class CampaignSpec:
     def scenario_path(self) -> Path:
         """The base scenario file (a built-in name or a path relative to the spec)."""
         p = Path(self.scenario)
-        if p.suffix != ".toml" and (SCENARIOS / f"{self.scenario}.toml").exists():
-            return SCENARIOS / f"{self.scenario}.toml"
+        found = scenarios.builtin(str(self.scenario)) if p.suffix != ".toml" else None
+        if found is not None:
+            return found
         if not p.is_absolute() and self.base_dir is not None and (self.base_dir / p).exists():
             return self.base_dir / p
         return p
@@ -714,7 +713,7 @@ def base_system(spec: CampaignSpec, fmu_dir: str | Path | None = None):
 
     path = spec.scenario_path()
     if not path.exists():
-        known = ", ".join(sorted(q.stem for q in SCENARIOS.glob("*.toml")))
+        known = ", ".join(scenarios.names())
         raise CampaignSpecError([f"{spec.source}: [campaign] scenario = {spec.scenario!r}: no such built-in "
                                  f"scenario or file (built-in: {known})"])
     try:

@@ -20,24 +20,19 @@ import sys
 import time
 from pathlib import Path
 
+from . import scenarios
 from .build import DEFAULT_DEST, ROOT
 
-SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+SCENARIOS = scenarios.DIR
 ARTIFACTS = ROOT / "artifacts"
 
 
 def scenario_path(name: str) -> Path:
-    """A built-in scenario name (``paper``) or a path to a TOML file."""
-    p = Path(name)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise SystemExit(f"cosim: no such file {p}")
-        return p
-    cand = SCENARIOS / f"{name}.toml"
-    if cand.exists():
-        return cand
-    known = ", ".join(sorted(q.stem for q in SCENARIOS.glob("*.toml")))
-    raise SystemExit(f"cosim: unknown scenario {name!r}; built-in: {known}; or give a path to a .toml file")
+    """A built-in scenario name (``paper``) or a path to a TOML file; exits with the reason if neither."""
+    try:
+        return scenarios.scenario_path(name)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"cosim: {exc}") from None
 
 
 def _parse_sets(items) -> dict:

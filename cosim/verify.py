@@ -73,6 +73,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from . import scenarios
+
 __all__ = [
     "STEPS", "QUICK_STEPS", "ALGORITHMS", "LIMIT_SCENARIOS", "GRID", "H_INT_MAX", "WORKERS",
     "StudyConfig", "RunSpec", "RunOutcome", "ReferenceData", "StepLimitSearch", "StudyResult",
@@ -109,7 +111,6 @@ ROUNDING_LEVEL = 1e-10
 #: Relative slack when checking that a time is an integer multiple of a step.
 _RTOL = 1e-9
 _CHANNELS = ("d", "o", "t", "u", "q", "r")
-_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 _ROLES = {"AuvPlant": "plant", "PpcController": "controller", "OceanDisturbance": "disturbance",
           "ReferenceTrajectory": "reference"}
 
@@ -222,16 +223,10 @@ def scenario_file(name: str) -> Path:
     FileNotFoundError
         Naming the built-in scenarios.
     """
-    p = Path(name)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise FileNotFoundError(f"verify: no such scenario file {p}")
-        return p
-    cand = _SCENARIOS / f"{name}.toml"
-    if cand.exists():
-        return cand
-    known = ", ".join(sorted(q.stem for q in _SCENARIOS.glob("*.toml")))
-    raise FileNotFoundError(f"verify: unknown scenario {name!r}; built-in: {known}; or give a .toml path")
+    try:
+        return scenarios.scenario_path(name)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"verify: {exc}") from None
 
 
 def scenario_label(name: str) -> str:
