@@ -9,7 +9,9 @@ microseconds per macro-step and the real-time factor, and the ratio
 co-simulation / monolithic.  The monolithic loop uses the same core
 functions (plant RK4, PPC law, waves, trajectory), the same step and the same
 exchange; both record every 10 ms.  ``--profile`` adds a cProfile of one
-co-simulation run (top functions by own time).
+co-simulation run (top functions by own time).  A third line calls the
+four slave classes directly from Python (no FMI layer), which splits the
+co-simulation's overhead into the slave layer and the FMI bridge plus master.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -53,6 +56,52 @@ def time_mono(system, repeat: int) -> list[tuple[float, int]]:
     return out
 
 
+def time_slaves_direct(system, repeat: int) -> list[tuple[float, int]]:
+    """The four slave classes called directly from Python, in the master's
+    Gauss-Seidel pattern (set, doStep, get), with no FMI layer at all: the
+    slave layer's own cost, without pythonfmu's C bridge or the master."""
+    import importlib
+
+    p = params_by_model(system)
+    pose = ["pose.x", "pose.y", "pose.z"] + [f"pose.R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+    feed = pose + ["nu.u", "nu.q", "nu.r"]
+    src = [f"wave.{d}" for d in "XYZKMN"] + [f"current.{c}" for c in "xyz"]
+    out = []
+    for _ in range(repeat):
+        sl = {}
+        for m in ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory"):
+            s = getattr(importlib.import_module(m), m)(instance_name=m)
+            s.setup_experiment(system.start_time, None, None)
+            s.enter_initialization_mode()
+            for k, val in p.get(m, {}).items():
+                s._v[s.vr(k)] = val
+            sl[m] = s
+        P, C, D, R = (sl[m] for m in ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory"))
+        for s in (P, D, R):
+            s.exit_initialization_mode()
+        pv, cv = [P.vr(n) for n in feed], [C.vr(n) for n in feed]
+        rv, crv = [R.vr(f"ref.{c}") for c in "xyz"], [C.vr(f"ref.{c}") for c in "xyz"]
+        ct, pt = [C.vr(f"tau.{c}") for c in "XMN"], [P.vr(f"tau.{c}") for c in "XMN"]
+        dv, pd = [D.vr(n) for n in src], [P.vr(n) for n in src]
+        C.set_real(cv, P.get_real(pv))
+        C.set_real(crv, R.get_real(rv))
+        C.exit_initialization_mode()
+        h, t0, n = system.step, system.start_time, int(round((system.stop_time - system.start_time) / system.step))
+        w0 = time.perf_counter()
+        for k in range(n):
+            t = t0 + k * h
+            C.set_real(cv, P.get_real(pv))
+            C.set_real(crv, R.get_real(rv))
+            C.do_step(t, h)
+            P.set_real(pt, C.get_real(ct))
+            P.set_real(pd, D.get_real(dv))
+            P.do_step(t, h)
+            D.do_step(t, h)
+            R.do_step(t, h)
+        out.append((time.perf_counter() - w0, n))
+    return out
+
+
 def report(label: str, runs, sim_time: float) -> float:
     us = statistics.median(w / n * 1e6 for w, n in runs)
     wall = statistics.median(w for w, _ in runs)
@@ -79,6 +128,10 @@ def main(argv=None) -> int:
     co = report(f"co-simulation ({system.algorithm})", time_cosim(system, args.repeat), sim)
     mono = report("monolithic loop (same core)", time_mono(system, args.repeat), sim)
     print(f"{'ratio co-simulation / monolithic':34s} {co / mono:8.2f}")
+    if system.algorithm == "gauss-seidel":
+        direct = report("slave classes called directly", time_slaves_direct(system, args.repeat), sim)
+        print(f"  of the {co - mono:.1f} us/step above the monolithic loop: slave layer {direct - mono:.1f}, "
+              f"pythonfmu C bridge + master {co - direct:.1f}")
     if args.jacobi:
         sj = apply_overrides(system, {"system.algorithm": "jacobi"})
         cj = report("co-simulation (jacobi)", time_cosim(sj, args.repeat), sim)

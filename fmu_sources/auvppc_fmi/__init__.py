@@ -344,7 +344,8 @@ class AuvFmuBase(_PyFmuSlave):
         # Fast path in step mode; values are Python floats (or ints, which
         # the C side converts with PyFloat_AsDouble just the same).
         if self._phase is STEP and not self._dirty and self._real_all.issuperset(vrs):
-            return list(map(self._v.__getitem__, vrs))
+            v = self._v
+            return [v[i] for i in vrs]
         self._check_get(vrs, "Real")
         return [float(self._v[i]) for i in vrs]
 
