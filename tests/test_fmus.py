@@ -25,7 +25,7 @@ from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
 from fmi_harness import (DISCARD, FATAL, MODELS, OK, Instance, Model, R_YAW90, assert_bitwise_equal,
-                         controller_inputs, grid, plant_inputs, run)
+                         controller_inputs, grid, plant_inputs, run, run_pair)
 
 # =========================================================================== the contract as data
 
@@ -316,21 +316,9 @@ def test_two_plants_with_different_parameters_interleaved_equal_their_solo_runs(
     double = lambda t: {k: 2.0 * v for k, v in plant_inputs(t).items()}   # noqa: E731
     solo_a = _run_params(m, {}, pts, plant_inputs, plant_inputs(0.0))
     solo_b = _run_params(m, heavy, pts, double, double(0.0))
-    a, b = Instance(m), Instance(m)
-    try:
-        assert a.init({}, plant_inputs(0.0)) == OK and b.init(heavy, double(0.0)) == OK
-        rows_a, rows_b = [a.get(m.outputs)], [b.get(m.outputs)]
-        for t0, t1 in zip(pts[:-1], pts[1:]):
-            b.set(double(t0))                                           # B gets other inputs
-            a.set(plant_inputs(t0))
-            assert b.step(t0, t1 - t0) == OK and a.step(t0, t1 - t0) == OK
-            rows_a.append(a.get(m.outputs))
-            rows_b.append(b.get(m.outputs))
-    finally:
-        a.terminate_and_free()
-        b.terminate_and_free()
-    assert_bitwise_equal(np.array(rows_a), solo_a, "instance A")
-    assert_bitwise_equal(np.array(rows_b), solo_b, "instance B")
+    rows_a, rows_b = run_pair(m, pts, ({}, plant_inputs), (heavy, double))
+    assert_bitwise_equal(rows_a, solo_a, "instance A")
+    assert_bitwise_equal(rows_b, solo_b, "instance B")
     assert not np.array_equal(solo_a, solo_b)
 
 
@@ -339,20 +327,9 @@ def test_two_disturbances_with_different_seeds_are_independent(models):
     pts = grid(5.0, 0.05)
     gm = {"gm_speed_sigma": 0.2, "gm_dir_sigma": 0.1}
     solo = {s: _run_params(m, {**gm, "seed": s}, pts) for s in (1, 2)}
-    a, b = Instance(m), Instance(m)
-    try:
-        a.init({**gm, "seed": 1})
-        b.init({**gm, "seed": 2})
-        ra, rb = [a.get(m.outputs)], [b.get(m.outputs)]
-        for t0, t1 in zip(pts[:-1], pts[1:]):
-            assert a.step(t0, t1 - t0) == OK and b.step(t0, t1 - t0) == OK
-            ra.append(a.get(m.outputs))
-            rb.append(b.get(m.outputs))
-    finally:
-        a.terminate_and_free()
-        b.terminate_and_free()
-    assert_bitwise_equal(np.array(ra), solo[1], "seed 1")
-    assert_bitwise_equal(np.array(rb), solo[2], "seed 2")
+    ra, rb = run_pair(m, pts, ({**gm, "seed": 1}, None), ({**gm, "seed": 2}, None))
+    assert_bitwise_equal(ra, solo[1], "seed 1")
+    assert_bitwise_equal(rb, solo[2], "seed 2")
     assert not np.array_equal(solo[1], solo[2])
 
 

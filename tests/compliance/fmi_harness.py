@@ -449,3 +449,27 @@ def assert_bitwise_equal(a: np.ndarray, b: np.ndarray, what: str = "") -> None:
         i, j = np.argwhere(diff)[0]
         raise AssertionError(f"{what}: {int(diff.sum())} values differ; first at row {i}, column {j}: "
                              f"{a[i, j]!r} != {b[i, j]!r}")
+
+
+def run_pair(model: "Model", pts, a: tuple, b: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Two instances of ``model`` in one process, interleaved call by call
+    (B's set and step before A's at every point).  ``a`` and ``b`` are
+    ``(params, inputs)`` with ``inputs`` a function of t or None.  Returns the
+    outputs of each at every point of ``pts``, as float arrays."""
+    (pa, fa), (pb, fb) = a, b
+    ia, ib = Instance(model), Instance(model)
+    try:
+        assert ia.init(pa, fa(pts[0]) if fa else {}) == OK, ia.errors
+        assert ib.init(pb, fb(pts[0]) if fb else {}) == OK, ib.errors
+        ra, rb = [ia.get(model.outputs)], [ib.get(model.outputs)]
+        for t0, t1 in zip(pts[:-1], pts[1:]):
+            for inst, f in ((ib, fb), (ia, fa)):
+                if f:
+                    inst.set(f(t0))
+            assert ib.step(t0, t1 - t0) == OK and ia.step(t0, t1 - t0) == OK
+            rb.append(ib.get(model.outputs))
+            ra.append(ia.get(model.outputs))
+    finally:
+        ia.terminate_and_free()
+        ib.terminate_and_free()
+    return np.array(ra, dtype=float), np.array(rb, dtype=float)

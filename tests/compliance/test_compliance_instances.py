@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fmi_harness import OK, SCENARIOS, Instance, assert_bitwise_equal, grid, scenario_run
+from fmi_harness import OK, SCENARIOS, Instance, assert_bitwise_equal, grid, run_pair, scenario_run
 
 PTS = grid(1.0, 0.01)
 
@@ -41,23 +41,9 @@ def test_two_instances_are_independent_and_equal_sequential_runs(model):
     in_b = derive(sc.inputs) if sc.inputs else None
     seq_a = _solo(model, {}, in_a)
     seq_b = _solo(model, params_b, in_b)
-    a, b = Instance(model), Instance(model)
-    try:
-        assert a.init(sc.params, in_a(0.0) if in_a else {}) == OK
-        assert b.init({**sc.params, **params_b}, in_b(0.0) if in_b else {}) == OK
-        ra, rb = [a.get(model.outputs)], [b.get(model.outputs)]
-        for t0, t1 in zip(PTS[:-1], PTS[1:]):
-            for inst, inp in ((b, in_b), (a, in_a)):        # interleaved, B first
-                if inp:
-                    inst.set(inp(t0))
-            assert a.step(t0, t1 - t0) == OK and b.step(t0, t1 - t0) == OK
-            rb.append(b.get(model.outputs))
-            ra.append(a.get(model.outputs))
-    finally:
-        a.terminate_and_free()
-        b.terminate_and_free()
-    assert_bitwise_equal(np.array(ra, dtype=float), seq_a, f"{model.name} A")
-    assert_bitwise_equal(np.array(rb, dtype=float), seq_b, f"{model.name} B")
+    ra, rb = run_pair(model, PTS, (sc.params, in_a), ({**sc.params, **params_b}, in_b))
+    assert_bitwise_equal(ra, seq_a, f"{model.name} A")
+    assert_bitwise_equal(rb, seq_b, f"{model.name} B")
     assert not np.array_equal(seq_a, seq_b)
 
 
