@@ -17,12 +17,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_sources"))
 
-from cosim.build import DEFAULT_DEST, BuildError, build_all  # noqa: E402
+from cosim.build import BuildError, build_all
+from cosim.paths import fmu_dir  # noqa: E402
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dest", type=Path, default=DEFAULT_DEST, help="output directory (default: %(default)s)")
+    ap.add_argument("--dest", type=Path, default=fmu_dir(), help="output directory (default: %(default)s)")
     ap.add_argument("--force", action="store_true", help="rebuild even if the sources are unchanged")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()

@@ -50,14 +50,14 @@ engine, target, stop = {engine!r}, {target!r}, {stop!r}
 record, final = {record!r}, {final!r}
 t0 = time.perf_counter()
 if engine.startswith("ours"):
-    from cosim.master import run
-    from cosim.system import load_system
-    s = load_system(target, {{"system.stop_time": stop,
+    from cosim.engine.master import run
+    from cosim import scenarios
+    s = scenarios.load(target, {{"system.stop_time": stop,
                              "system.algorithm": "jacobi" if engine == "ours-jacobi" else "gauss-seidel"}})
     s = s.replace(record=record + final, output_interval=0.01)
     d = run(s).data
 elif engine.startswith("libcosim"):
-    from cosim.export import run_libcosim
+    from cosim.engine.export import run_libcosim
     d = run_libcosim(target, stop, record + final, 0.01)
 else:
     import fmpy
@@ -68,12 +68,13 @@ print("RESULT " + json.dumps({{"wall": wall, "final": {{n: float(d[n][-1]) for n
 
 
 def prepare(engine: str, scenario: Path, work: Path) -> str:
-    from cosim.export import write_container, write_osp, write_ssp
-    from cosim.system import load_system
+    from cosim.build import ensure_built
+    from cosim.engine.export import write_container, write_osp, write_ssp
+    from cosim.engine.system import load_system
 
     if engine.startswith("ours"):
         return str(scenario)
-    s = load_system(scenario)
+    s = load_system(scenario, fmu_dir=ensure_built())
     if engine == "libcosim-ssp":
         return str(write_ssp(s, work / "ssp"))
     if engine == "libcosim-osp":
@@ -89,9 +90,9 @@ def main(argv=None) -> int:
     ap.add_argument("--engines", default=",".join(ENGINES))
     args = ap.parse_args(argv)
 
-    from cosim.build import DEFAULT_DEST, ensure_built
+    from cosim.build import ensure_built
 
-    ensure_built(DEFAULT_DEST)
+    ensure_built()
     engines = [e for e in args.engines.split(",") if e]
     unknown = set(engines) - set(ENGINES)
     if unknown:

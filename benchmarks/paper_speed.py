@@ -25,11 +25,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources")]
 
-from cosim.build import DEFAULT_DEST, ensure_built  # noqa: E402
+from cosim.build import ensure_built  # noqa: E402
 from cosim.cli import SCENARIOS  # noqa: E402
-from cosim.master import run  # noqa: E402
+from cosim.engine.master import run  # noqa: E402
 from cosim.monolithic import run_monolithic  # noqa: E402
-from cosim.system import apply_overrides, load_system  # noqa: E402
+from cosim.engine.system import apply_overrides, load_system  # noqa: E402
 
 
 def params_by_model(system) -> dict[str, dict]:
@@ -118,8 +118,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jacobi", action="store_true", help="also time the Jacobi co-simulation")
     ap.add_argument("--profile", action="store_true", help="cProfile one co-simulation run")
     args = ap.parse_args(argv)
-    ensure_built(DEFAULT_DEST)
-    system = load_system(SCENARIOS / f"{args.scenario}.toml")
+    ensure_built()
+    system = load_system(SCENARIOS / f"{args.scenario}.toml", fmu_dir=ensure_built())
     if args.stop_time is not None:
         system = apply_overrides(system, {"system.stop_time": args.stop_time})
     sim = system.stop_time - system.start_time

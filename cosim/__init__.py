@@ -1,15 +1,15 @@
-"""``cosim``: a fixed-step FMI 2.0 co-simulation master (fmpy, pythonfmu FMUs).
+"""``cosim``: the AUV PPC project on a generic FMI 2.0 co-simulation engine.
 
-The system is data (:mod:`cosim.system`: TOML in, TOML out, validated against
-the FMUs' model descriptions); :func:`run` (:mod:`cosim.master`) steps it with
-Jacobi or Gauss-Seidel and records into a numpy structured array.  The master
-knows FMI, not physics.
+:mod:`cosim.engine` is the engine (system as data, master, export; no AUV
+knowledge); the modules beside it are the project layer: the build of the
+project's FMUs (:mod:`.build`), its scenarios (:mod:`.scenarios`), where it
+writes (:mod:`.paths`), oracles, metrics, figures, studies, campaigns and the
+command line.  The engine's public names are re-exported here.
 """
 
-from .errors import CosimError, LogMessage, SystemDescriptionError
-from .master import Result, execution_order, initialization_order, loop_source, run
-from .system import (Component, Connection, System, apply_overrides, dump_system, load_system,
-                     unconnected_inputs, validate)
+from .engine import (Component, Connection, CosimError, LogMessage, Result, System, SystemDescriptionError,
+                     apply_overrides, dump_system, execution_order, initialization_order, load_system,
+                     loop_source, run, unconnected_inputs, validate)
 
 __all__ = [
     "Component", "Connection", "System", "load_system", "dump_system", "apply_overrides",

@@ -22,15 +22,28 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parent.parent
-SOURCES = ROOT / "fmu_sources"
-DEFAULT_DEST = ROOT / "artifacts" / "fmus"
+
+def _sources() -> Path:
+    """The directory of the slave scripts and the two packages: ``fmu_sources/``
+    in a checkout, the installed package ``auvppc_models`` otherwise."""
+    import auvppc_models
+
+    return Path(auvppc_models.__file__).resolve().parent
+
+
+SOURCES = _sources()
 MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
 PACKAGES = ("auvppc", "auvppc_fmi")
 STAMP = "resources/auvppc_build.json"
 #: pythonfmu capability flags: FMU state get/set and serialization are
 #: implemented (all hidden state is saved) and exercised by the compliance tests.
 OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+
+
+def _dest(dest: Path | str | None) -> Path:
+    from .paths import fmu_dir
+
+    return Path(dest) if dest is not None else fmu_dir()
 
 
 class BuildError(RuntimeError):
@@ -45,10 +58,20 @@ class BuildReport:
     seconds: float
 
 
-def _source_files(model: str) -> list[Path]:
-    files = [SOURCES / f"{model}.py"]
+def package_dir(pkg: str) -> Path:
+    """Directory of the bundled package ``pkg`` (``auvppc`` or ``auvppc_fmi``)."""
+    import importlib
+
+    return Path(importlib.import_module(pkg).__file__).resolve().parent
+
+
+def _source_files(model: str) -> list[tuple[str, Path]]:
+    """``(name inside the FMU, file)`` of every bundled source."""
+    files = [(f"{model}.py", SOURCES / f"{model}.py")]
     for pkg in PACKAGES:
-        files += sorted(p for p in (SOURCES / pkg).rglob("*.py") if "__pycache__" not in p.parts)
+        d = package_dir(pkg)
+        files += [(f"{pkg}/{p.relative_to(d).as_posix()}", p)
+                  for p in sorted(d.rglob("*.py")) if "__pycache__" not in p.parts]
     return files
 
 
@@ -58,8 +81,8 @@ def source_hash(model: str) -> str:
 
     h = hashlib.sha256()
     h.update(f"pythonfmu={pythonfmu.__version__};options={sorted(OPTIONS.items())}".encode())
-    for f in _source_files(model):
-        h.update(str(f.relative_to(SOURCES)).encode())
+    for name, f in _source_files(model):
+        h.update(name.encode())
         h.update(b"\0")
         h.update(f.read_bytes())
         h.update(b"\0")
@@ -75,19 +98,19 @@ def stamp_of(fmu: Path) -> dict | None:
         return None
 
 
-def is_up_to_date(model: str, dest: Path = DEFAULT_DEST) -> bool:
-    stamp = stamp_of(Path(dest) / f"{model}.fmu")
+def is_up_to_date(model: str, dest: Path | None = None) -> bool:
+    stamp = stamp_of(_dest(dest) / f"{model}.fmu")
     return stamp is not None and stamp.get("sha256") == source_hash(model)
 
 
-def build_one(model: str, dest: Path = DEFAULT_DEST, force: bool = False) -> BuildReport:
+def build_one(model: str, dest: Path | None = None, force: bool = False) -> BuildReport:
     """Build ``model`` into ``dest`` unless it is up to date; validate it."""
     from fmpy.validation import validate_fmu
     from pythonfmu.builder import FmuBuilder
 
     import auvppc
 
-    dest = Path(dest)
+    dest = _dest(dest)
     dest.mkdir(parents=True, exist_ok=True)
     target = dest / f"{model}.fmu"
     digest = source_hash(model)
@@ -98,7 +121,7 @@ def build_one(model: str, dest: Path = DEFAULT_DEST, force: bool = False) -> Bui
         tmp = Path(tmp)
         # Copy the packages without __pycache__ so the FMU holds sources only.
         for pkg in PACKAGES:
-            shutil.copytree(SOURCES / pkg, tmp / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+            shutil.copytree(package_dir(pkg), tmp / pkg, ignore=shutil.ignore_patterns("__pycache__"))
         out = FmuBuilder.build_FMU(SOURCES / f"{model}.py", dest=tmp / "out",
                                    project_files=[tmp / p for p in PACKAGES], **OPTIONS)
         with zipfile.ZipFile(out, "a") as z:
@@ -111,8 +134,9 @@ def build_one(model: str, dest: Path = DEFAULT_DEST, force: bool = False) -> Bui
     return BuildReport(model, target, True, time.perf_counter() - t0)
 
 
-def build_all(dest: Path = DEFAULT_DEST, force: bool = False, models=MODELS) -> list[BuildReport]:
+def build_all(dest: Path | None = None, force: bool = False, models=MODELS) -> list[BuildReport]:
     """Build (or skip, if up to date) every FMU; raise BuildError listing failures."""
+    dest = _dest(dest)
     reports, errors = [], []
     for m in models:
         try:
@@ -124,9 +148,10 @@ def build_all(dest: Path = DEFAULT_DEST, force: bool = False, models=MODELS) -> 
     return reports
 
 
-def ensure_built(dest: Path = DEFAULT_DEST) -> Path:
+def ensure_built(dest: Path | None = None) -> Path:
     """Build missing or outdated FMUs; return the FMU directory."""
+    dest = _dest(dest)
     for r in build_all(dest):
         if r.built:
             log.info("built %s in %.1f s", r.path, r.seconds)
-    return Path(dest)
+    return dest

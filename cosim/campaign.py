@@ -139,10 +139,16 @@ __all__ = [
     "run_campaign", "rotation_zyx", "zyx_angles", "OUTCOMES", "add_arguments", "main",
 ]
 
-_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_OUT = _ROOT / "artifacts" / "campaigns"
 
 CHANNELS = ("d", "o", "t", "u", "q", "r")
+
+
+def _default_out() -> Path:
+    from .paths import home
+
+    return home() / "campaigns"
+
+
 SAMPLINGS = ("lhs", "random", "grid")
 KINDS = ("scale", "uniform", "integers", "choice", "scale_choice")
 OUTCOMES = ("pass", "funnel-exit", "init-failed", "sim-failed", "invalid", "crashed", "error")
@@ -620,7 +626,7 @@ def _roles(system) -> dict[str, str]:
 
 
 def _variables(system, comp: str) -> dict[str, Any]:
-    from .system import model_description
+    from .engine.system import model_description
 
     md = model_description(system.resolve_fmu(comp))
     return {v.name: v for v in md.modelVariables}
@@ -708,8 +714,9 @@ def base_system(spec: CampaignSpec, fmu_dir: str | Path | None = None):
     CampaignSpecError
         If the scenario cannot be loaded or a ``[set]`` key is wrong.
     """
-    from .errors import SystemDescriptionError
-    from .system import apply_overrides, load_system
+    from .engine.errors import SystemDescriptionError
+    from .engine.system import apply_overrides, load_system
+    from .paths import fmu_dir as default_fmu_dir
 
     path = spec.scenario_path()
     if not path.exists():
@@ -717,7 +724,7 @@ def base_system(spec: CampaignSpec, fmu_dir: str | Path | None = None):
         raise CampaignSpecError([f"{spec.source}: [campaign] scenario = {spec.scenario!r}: no such built-in "
                                  f"scenario or file (built-in: {known})"])
     try:
-        system = load_system(path, fmu_dir=fmu_dir)
+        system = load_system(path, fmu_dir=fmu_dir if fmu_dir is not None else default_fmu_dir())
         if spec.stop_time is not None:
             system = apply_overrides(system, {"system.stop_time": spec.stop_time})
     except SystemDescriptionError as exc:
@@ -906,9 +913,9 @@ def _short(text: str) -> str:
 
 def _worker(task: dict[str, Any]) -> dict[str, Any]:
     """Run one perturbed system; never raises (a failure is a row)."""
-    from .errors import CosimError, SystemDescriptionError
-    from .master import run
-    from .system import apply_overrides
+    from .engine.errors import CosimError, SystemDescriptionError
+    from .engine.master import run
+    from .engine.system import apply_overrides
 
     t0 = time.perf_counter()
     if task.get("_test_exit") is not None:  # test hook: a worker that dies (tests/test_campaign.py)
@@ -1099,11 +1106,11 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
     CampaignSpecError
         Before any run, for every problem of the spec (unknown names with close matches).
     """
-    from .build import DEFAULT_DEST, ensure_built
-    from .system import apply_overrides, validate
+    from .build import ensure_built
+    from .engine.system import apply_overrides, validate
 
-    if fmu_dir is None and not os.environ.get("COSIM_FMU_DIR"):
-        ensure_built(DEFAULT_DEST)
+    if fmu_dir is None:
+        fmu_dir = ensure_built()
     system = base_system(spec, fmu_dir=fmu_dir)
     problems = validate(system)
     if problems:
@@ -1118,7 +1125,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
         raise CampaignSpecError([f"{spec.source}: the scenario needs a PpcController and an AuvPlant component"])
     runs = sample(spec, system)
 
-    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT / spec.name
+    out = Path(out_dir) if out_dir is not None else _default_out() / spec.name
     out.mkdir(parents=True, exist_ok=True)
     pcols = _param_columns(spec)
     ratio_cols = ["m_u/m_v", "m_u/m_w", "munk_ratio"]
@@ -1566,7 +1573,7 @@ def main(args: argparse.Namespace) -> int:
             text = BUILTIN_SPECS.get(name)
             print(text if text is not None else Path(name).read_text(encoding="utf-8"), end="")
             return 0
-        out = Path(args.out) if args.out else DEFAULT_OUT / spec.name
+        out = Path(args.out) if args.out else _default_out() / spec.name
         if getattr(args, "report_only", False):
             if not (out / "campaign.csv").exists():
                 print(f"cosim campaign: --report-only: no {out / 'campaign.csv'}", file=sys.stderr)

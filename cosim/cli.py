@@ -21,10 +21,9 @@ import time
 from pathlib import Path
 
 from . import scenarios
-from .build import DEFAULT_DEST, ROOT
+from . import paths
 
 SCENARIOS = scenarios.DIR
-ARTIFACTS = ROOT / "artifacts"
 
 
 def scenario_path(name: str) -> Path:
@@ -67,10 +66,9 @@ class Progress:
 
 
 def load(args) -> "System":  # noqa: F821
-    from .system import apply_overrides, load_system
+    from .engine.system import apply_overrides
 
-    path = scenario_path(args.scenario)
-    system = load_system(path)
+    system = scenarios.load(args.scenario)
     over = _parse_sets(getattr(args, "set", None))
     if getattr(args, "stop_time", None) is not None:
         over["system.stop_time"] = args.stop_time
@@ -122,11 +120,11 @@ def write_outputs(result, system, out: Path, error: str | None = None) -> dict:
 
 def cmd_run(args) -> int:
     from .build import ensure_built
-    from .master import CosimError, run
+    from .engine.master import CosimError, run
 
-    ensure_built(DEFAULT_DEST)
+    ensure_built()
     system = load(args)
-    out = Path(args.out) if args.out else ARTIFACTS / "runs" / system.name
+    out = Path(args.out) if args.out else paths.home() / "runs" / system.name
     out.mkdir(parents=True, exist_ok=True)
     show = sys.stderr.isatty() and not os.environ.get("CI")
     bar = Progress(system.stop_time, show)
@@ -173,11 +171,11 @@ def cmd_info(args) -> int:
 
     path = Path(args.fmu)
     if not path.exists():
-        cand = DEFAULT_DEST / f"{args.fmu}.fmu"
+        cand = paths.fmu_dir() / f"{args.fmu}.fmu"
         if not cand.exists():
             from .build import MODELS, ensure_built
             if args.fmu in MODELS:
-                ensure_built(DEFAULT_DEST)
+                ensure_built()
         path = cand
     if not path.exists():
         raise SystemExit(f"cosim: no FMU {args.fmu!r} (a path, or one of the built models)")
@@ -195,7 +193,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import export
+    from .project import export
 
     over = _parse_sets(args.set)
     if args.algorithm:
@@ -221,6 +219,7 @@ def cmd_campaign(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m cosim", description="AUV prescribed performance co-simulation")
     ap.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    ap.add_argument("--home", metavar="DIR", help="root of built FMUs, runs, studies and campaigns (default: $AUV_COSIM_HOME, else artifacts/ in a checkout, else ~/.local/share/auv-ppc-cosim)")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario and write results and figures")
     r.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML file (default: paper)")
@@ -228,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--step", type=float)
     r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"))
     r.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE", help="override a parameter (repeatable)")
-    r.add_argument("--out", help="output directory (default: artifacts/runs/<name>)")
+    r.add_argument("--out", help="output directory (default: <home>/runs/<name>)")
     r.set_defaults(func=cmd_run)
     sub.add_parser("list", help="list the built-in scenarios").set_defaults(func=cmd_list)
     i = sub.add_parser("info", help="show an FMU's variables with units")
@@ -244,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="convergence and step-limit studies against the continuous reference")
     v.add_argument("scenario", nargs="?", default="paper")
     v.add_argument("--stop-time", type=float)
-    v.add_argument("--out", default=str(ARTIFACTS / "verification"))
+    v.add_argument("--out", help="output directory (default: <home>/verification)")
     v.add_argument("--quick", action="store_true", help="a reduced study for smoke tests")
     v.set_defaults(func=cmd_verify)
     from .campaign import add_arguments as campaign_arguments
@@ -257,6 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "home", None):
+        os.environ[paths.ENV_HOME] = str(Path(args.home).expanduser().resolve())
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     return args.func(args)

@@ -249,8 +249,11 @@ def _roles(system) -> dict[str, str]:
 
 
 def _load(scenario: str, fmu_dir: str | None, overrides: Callable[[dict[str, str]], dict] | None = None):
-    from .system import load_system
+    from .engine.system import load_system
+    from .paths import fmu_dir as default_fmu_dir
 
+    if fmu_dir is None:
+        fmu_dir = default_fmu_dir()
     path = scenario_file(scenario)
     base = load_system(path, fmu_dir=fmu_dir)
     roles = _roles(base)
@@ -441,7 +444,7 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
     :func:`cosim.master.run`) and any other failure are returned in the
     outcome.
     """
-    from .errors import CosimError
+    from .engine.errors import CosimError
 
     n = spec.n_steps
     if spec.mode == "trajectory":
@@ -462,7 +465,7 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
 
     t0 = time.perf_counter()
     try:
-        from .master import run
+        from .engine.master import run
 
         system, roles = _load(spec.scenario, fmu_dir, overrides)
         try:
@@ -1493,7 +1496,8 @@ def main(args) -> int:
     ``$COSIM_FMU_DIR`` if set, else ``artifacts/fmus`` (built if missing)."""
     import sys
 
-    from .build import DEFAULT_DEST, ensure_built
+    from .build import ensure_built
+    from .paths import home
 
     scenario = getattr(args, "scenario", None) or "paper"
     stop = getattr(args, "stop_time", None)
@@ -1506,9 +1510,8 @@ def main(args) -> int:
     except FileNotFoundError as exc:
         print(f"cosim {exc}", file=sys.stderr)
         return 2
-    env = os.environ.get("COSIM_FMU_DIR")
-    fmu_dir = ensure_built(Path(env) if env else DEFAULT_DEST)
-    out = Path(getattr(args, "out", None) or (DEFAULT_DEST.parent / "verification"))
+    fmu_dir = ensure_built()
+    out = Path(getattr(args, "out", None) or (home() / "verification"))
 
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)

@@ -198,7 +198,7 @@ def test_rotation_zyx_is_proper_and_inverts(paper_system):
 
 
 def _task(system, overrides, stop=0.3, **extra):
-    from cosim.system import apply_overrides
+    from cosim.engine.system import apply_overrides
 
     system = apply_overrides(system, {"system.stop_time": stop})
     return {"run": 0, "system": system, "overrides": overrides, "controller": "controller", "plant": "plant",

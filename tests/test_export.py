@@ -18,10 +18,10 @@ from pathlib import Path
 import pytest
 
 from cosim import cli
-from cosim.export import (NS, OSP_NS, exported_experiment, format_value, osp_document, ssd_document,
+from cosim.engine.export import (NS, OSP_NS, exported_experiment, format_value, osp_document, ssd_document,
                           step_nanoseconds, validate_ssd, write_container, write_osp, write_ssp)
-from cosim.master import execution_order, initialization_order
-from cosim.system import load_system, resolve
+from cosim.engine.master import execution_order, initialization_order
+from cosim.engine.system import load_system, resolve
 
 PAPER = Path(__file__).resolve().parent.parent / "cosim" / "scenarios" / "paper.toml"
 
@@ -306,7 +306,7 @@ def test_cli_export(tmp_path, fmu_dir, capsys, monkeypatch):
 
 
 def test_unknown_format_is_refused(paper, tmp_path):
-    from cosim.export import export
+    from cosim.project import export
 
     with pytest.raises(ValueError, match=re.escape("use one of ssp, osp, container")):
         export(paper, "fmi3", tmp_path)

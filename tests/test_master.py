@@ -20,7 +20,7 @@ import pytest
 from fmpy.util import read_csv
 from numpy.testing import assert_allclose, assert_array_equal
 
-import cosim.master as master
+import cosim.engine.master as master
 from cosim import (Component, CosimError, System, SystemDescriptionError, execution_order,
                    initialization_order, run)
 
@@ -337,9 +337,11 @@ def test_paper_scenario_initializes_the_controller_with_the_real_pose(fmu_dir):
     """
     from pathlib import Path
 
-    from cosim.system import apply_overrides, load_system
+    from cosim.engine.system import apply_overrides, load_system
 
-    path = Path(master.__file__).resolve().parent / "scenarios" / "paper.toml"
+    from cosim import scenarios
+
+    path = scenarios.DIR / "paper.toml"
     s = apply_overrides(load_system(path, fmu_dir=fmu_dir), {"system.stop_time": 0.05})
     assert execution_order(s.replace(order=None)) == ["controller", "plant", "disturbance", "reference"]
     assert initialization_order(s).index("plant") < initialization_order(s).index("controller")

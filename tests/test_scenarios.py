@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from cosim.cli import SCENARIOS, main as cli_main
-from cosim.errors import CosimError
-from cosim.master import run
+from cosim.engine.errors import CosimError
+from cosim.engine.master import run
 from cosim.monolithic import run_monolithic
-from cosim.system import apply_overrides, load_system
+from cosim.engine.system import apply_overrides, load_system
 
 CHANNELS = ("d", "o", "t", "u", "q", "r")
 

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.errors import SystemDescriptionError
-from cosim.system import (Component, Connection, System, apply_overrides, dump_system, load_system,
+from cosim.engine.errors import SystemDescriptionError
+from cosim.engine.system import (Component, Connection, System, apply_overrides, dump_system, load_system,
                           parse_scalar, resolve, unconnected_inputs, validate)
 
 GOOD = """\

@@ -41,9 +41,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.export import run_libcosim, write_container, write_osp, write_ssp
-from cosim.master import run
-from cosim.system import load_system
+from cosim.engine.export import run_libcosim, write_container, write_osp, write_ssp
+from cosim.engine.master import run
+from cosim.engine.system import load_system
 
 pytest.importorskip("libcosimpy")
 pytest.importorskip("fmu_manipulation_toolbox")

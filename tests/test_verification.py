@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.master import run
+from cosim.engine.master import run
 from cosim.reference import ReferenceConfig, simulate
-from cosim.system import load_system
+from cosim.engine.system import load_system
 from cosim.verify import (GRID, RunSpec, StepLimitSearch, execute, observed_order, pairwise_orders,
                           reference_parameters, scenario_file)
 

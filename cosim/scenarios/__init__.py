@@ -36,3 +36,25 @@ def scenario_path(name: str | Path) -> Path:
         return found
     raise FileNotFoundError(f"unknown scenario {str(name)!r}; built-in: {', '.join(names())}; "
                             f"or give a path to a .toml file")
+
+
+def load(name, overrides=None, *, fmu_dir=None):
+    """Load a built-in scenario or a scenario file as a :class:`cosim.engine.system.System`.
+
+    Bare model names (``fmu = "AuvPlant"``) resolve in ``fmu_dir``, by default
+    the project's FMU directory (:func:`cosim.paths.fmu_dir`), unless the file
+    sets ``[system] fmu_dir`` itself.
+    """
+    from ..engine.system import load_system
+    from ..paths import fmu_dir as default_fmu_dir
+
+    path = scenario_path(name)
+    if fmu_dir is None:
+        import tomllib
+
+        try:
+            own = "fmu_dir" in tomllib.loads(path.read_text(encoding="utf-8")).get("system", {})
+        except (OSError, ValueError):  # load_system reports it, with its location
+            own = False
+        fmu_dir = None if own else default_fmu_dir()
+    return load_system(path, overrides, fmu_dir=fmu_dir)

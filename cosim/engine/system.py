@@ -43,7 +43,8 @@ components, then of the model description.
 Bare FMU names resolve in, by priority: ``System.fmu_dir`` (from
 ``load_system(..., fmu_dir=...)``, ``[system] fmu_dir`` or
 ``--set system.fmu_dir=...``), the environment variable ``COSIM_FMU_DIR``,
-then the project's ``artifacts/fmus``.
+then the current directory.  (The engine knows no project: the AUV layer
+passes its own FMU directory, :func:`cosim.paths.fmu_dir`.)
 
 Every problem found is reported with its location (file or system name, then
 the TOML key) and collected: :class:`cosim.errors.SystemDescriptionError`
@@ -81,7 +82,6 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 #: Relative tolerance for "an integer multiple of the step".
 MULTIPLE_RTOL = 1e-9
 
-_DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "artifacts" / "fmus"
 _NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 _BARE_KEY_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
 _GLOB_CHARS = set("*?[")
@@ -244,7 +244,7 @@ class System:
         records every step.
     fmu_dir
         Directory where bare FMU names resolve; None: ``$COSIM_FMU_DIR`` or the
-        project's ``artifacts/fmus``.
+        current directory.
     source
         The file the system was loaded from (for messages; not compared).
     """
@@ -316,7 +316,7 @@ class System:
         comp = self.component(component) if isinstance(component, str) else component
         if comp.is_bare:
             base = self.fmu_dir or (Path(os.environ["COSIM_FMU_DIR"]) if os.environ.get("COSIM_FMU_DIR")
-                                    else _DEFAULT_FMU_DIR)
+                                    else Path.cwd())
             return Path(base) / f"{comp.fmu}.fmu"
         return Path(comp.fmu)
 

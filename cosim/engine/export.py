@@ -67,7 +67,7 @@ from .errors import SystemDescriptionError
 from .system import Resolution, System, load_system, resolve
 
 __all__ = [
-    "FORMATS", "NS", "OSP_NS", "export", "export_system", "write_ssp", "write_osp", "write_container",
+    "FORMATS", "NS", "OSP_NS", "export_system", "write_ssp", "write_osp", "write_container",
     "ssd_document", "osp_document", "validate_ssd", "validate_osp", "ssp_schema_dir", "format_value",
     "step_nanoseconds", "exported_experiment", "run_libcosim",
 ]
@@ -669,34 +669,3 @@ def export_system(system: System, format: str, out_dir: Union[str, Path]) -> lis
     if format == "osp":
         return write_osp(system, out_dir)
     return [write_container(system, out_dir)]
-
-
-def export(scenario: Union[str, Path, System], format: str, out_dir: Union[str, Path], *,
-           overrides: Mapping[str, Any] | None = None) -> list[Path]:
-    """Export a scenario file (or a :class:`System`) as ``format`` into ``out_dir``.
-
-    Builds the project's FMUs first when the scenario uses bare model names
-    resolving to the default FMU directory (:func:`cosim.build.ensure_built`).
-
-    Returns
-    -------
-    list of Path
-        The files written, the main one first.
-    """
-    system = scenario if isinstance(scenario, System) else load_system(scenario, overrides)
-    if isinstance(scenario, System) and overrides:
-        from .system import apply_overrides
-
-        system = apply_overrides(system, overrides)
-    _ensure_project_fmus(system)
-    return export_system(system, format, out_dir)
-
-
-def _ensure_project_fmus(system: System) -> None:
-    from .build import DEFAULT_DEST, MODELS, ensure_built
-
-    for c in system.components:
-        if c.is_bare and str(c.fmu) in MODELS and Path(system.resolve_fmu(c)).parent.resolve() == \
-                DEFAULT_DEST.resolve():
-            ensure_built(DEFAULT_DEST)
-            return
