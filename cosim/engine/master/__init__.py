@@ -1,0 +1,403 @@
+"""Fixed-step FMI 2.0 co-simulation master on fmpy's low-level ``FMU2Slave``.
+
+Time is ``t_k = t0 + k*h`` from an integer counter ``k``; ``n = (stop - t0)/h``
+macro-steps are taken.  The master knows FMI, not physics.  Its units:
+:mod:`.plan` (orders, buffers, bounds; no FMU needed), :mod:`.fmi` (every use
+of fmpy's internals: extraction, logger, instances), :mod:`.codegen` (the
+generated loop), :mod:`.recording` (the structured-array recording and
+:class:`Result`), :mod:`.halt` (stopping on request); this module drives them.
+
+Algorithms
+----------
+Jacobi
+    Every step: set all inputs from the outputs at ``t_k``, ``doStep`` all
+    components over ``[t_k, t_k + h]``, get all outputs (now at ``t_{k+1}``).
+Gauss-Seidel
+    Components step one after the other in :func:`execution_order`; each
+    one's inputs are set, just before its ``doStep``, from the outputs as they
+    are at that moment, so outputs already advanced in this macro-step are used.
+
+Why Gauss-Seidel removes a step of delay.  An FMI 2.0 output may not be read
+after its component's inputs were set and before its next ``doStep``; so a
+controller FMU (like the project's) computes its command inside ``doStep``
+from the inputs at ``t_k`` and holds it as output.  Under Jacobi the plant
+integrates ``[t_k, t_k + h]`` with the command read at ``t_k``, which the
+controller computed at ``t_{k-1}``: one step late.  Under Gauss-Seidel with the
+controller first, the controller steps from the plant state at ``t_k``, and the
+plant then integrates ``[t_k, t_k + h]`` with the command of ``t_k``: the
+sample-and-hold loop of a digital controller, without the extra delay.
+
+Initialization
+--------------
+All instances are instantiated (logging on), set up (``setupExperiment``), given
+their parameters and put in initialization mode.  Then, in
+:func:`initialization_order` (topological on "an output of ``b`` depends on an
+input ``a`` drives"), each component gets its inputs from its sources' current
+outputs and leaves initialization mode, so a controller sees the plant's real
+initial pose.  After all have left it, all outputs are read, then all inputs
+set (get all, then set all), and row 0 of the result is recorded at ``t0``.
+
+Errors
+------
+A status worse than ``fmi2Warning`` stops the run with
+:class:`cosim.engine.errors.CosimError`; the partial result is attached (and
+written to ``out_dir``).  Outside the stepping loop (setup, parameters,
+initialization) a message the FMU logs with status ``fmi2Error`` or
+``fmi2Fatal`` during a call that returned OK counts as a failure of that call
+too (status 3): an FMU made with pythonfmu 0.7.0 can return only OK or Fatal
+there and reports its errors that way.  Inside the loop the statuses decide
+(such an FMU refuses its next ``doStep`` with ``fmi2Discard``).  After
+``fmi2Fatal`` no function at all is called on the instances of that FMU, not
+even ``fmi2FreeInstance`` (see :meth:`Master.teardown`); after discard/error
+an instance is freed without ``fmi2Terminate``; the others are terminated and
+freed.
+
+Bounds
+------
+Before anything is loaded, a run of more than ``max_steps`` macro-steps
+(default 10^8, ``COSIM_MAX_STEPS``) or a recording of more than
+``max_record_bytes`` (default 2 GiB, ``COSIM_MAX_RECORD_BYTES``) is refused
+with a :class:`~cosim.engine.errors.SystemDescriptionError` naming what would fit.
+
+Interrupts
+----------
+``run(..., halt=Halt())`` with :func:`stop_on_signals` (or any code calling
+``halt.request(reason)``) ends the loop at the next macro-step; the instances
+are terminated and freed, everything recorded so far is returned (and
+written), and ``Result.interrupted`` holds the reason.  An interrupt is never
+reported as an FMU failure.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from ctypes import c_double, c_int, c_uint, c_void_p
+from pathlib import Path
+from typing import Any, Callable, Union
+
+from ..errors import CosimError, SystemDescriptionError
+from ..io import DirectoryLock, check_writable, write_text
+from ..system import Resolution, System, dump_system, resolve
+from . import fmi
+from .codegen import generate
+from .fmi import LoadError, LogSink, extracted_fmu
+from .halt import EXIT_STATUS, Halt, stop_on_signals
+from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order
+from .recording import Result
+
+__all__ = ["run", "Result", "CosimError", "execution_order", "initialization_order", "loop_source", "Halt",
+           "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES"]
+
+log = logging.getLogger(__name__)
+
+#: Steps between two looks at the wall clock for ``progress``.
+PROGRESS_CHECK_STEPS = 1000
+#: Seconds of wall time between two ``progress`` calls.
+PROGRESS_INTERVAL = 0.5
+#: Files :func:`run` writes into ``out_dir``.
+OUTPUT_FILES = ("results.csv", "system.toml")
+
+
+class Master:
+    """One run: load, initialize, step, tear down (see the module docstring)."""
+
+    def __init__(self, plan: Plan, sink: LogSink, halt: Halt | None = None):
+        self.plan = plan
+        self.res = plan.res
+        self.system = plan.system
+        self.sink = sink
+        self.halt = halt if halt is not None else Halt()
+        self.units = plan.units
+        self.by_name = plan.by_name
+        self.t0, self.h = plan.t0, plan.h
+        self.rows_done = 0
+        self.steps_done = 0
+        self.interrupted: str | None = None
+        self.callbacks: dict[bool, Any] = {}
+        self.loop_code = None
+
+    # -- FMI helpers (initialization and teardown; not the hot loop)
+
+    def _fail(self, u: Unit, call: str, t: float, status: int | None, detail: str = "") -> CosimError:
+        if status is not None and status > 1:
+            u.failed = status
+        return CosimError(u.name, call, t, status, self.sink.of(u.name), detail)
+
+    def _call(self, u: Unit, call: str, t: float, *args) -> None:
+        """``call`` on ``u``; a status worse than warning, or an error logged during it, fails."""
+        before = u.inst.errors_logged()
+        st = u.inst.call(call, *args)
+        if st > 1:
+            raise self._fail(u, call, t, st)
+        if u.inst.errors_logged() > before:
+            raise self._fail(u, call, t, fmi.ERROR, "returned fmi2OK but logged an error")
+
+    def load(self) -> None:
+        for u in self.units:
+            try:
+                u.inst = fmi.Instance(u.name, u.path, u.md, self.sink, self.callbacks)
+            except LoadError as exc:
+                raise self._fail(u, exc.call, self.t0, None, exc.detail) from exc
+
+    def _set_parameters(self, u: Unit) -> None:
+        comp = self.system.component(u.name)
+        if not comp.parameters:
+            return
+        import ctypes
+
+        groups: dict[str, list[tuple[int, Any]]] = {}
+        vars_ = self.res.variables[u.name]
+        for pname, value in comp.parameters.items():
+            v = vars_[pname]
+            groups.setdefault(v.type, []).append((v.valueReference, value))
+        for typ, items in groups.items():
+            n = len(items)
+            vr = (c_uint * n)(*(i[0] for i in items))
+            if typ == "Real":
+                call, val = "fmi2SetReal", (c_double * n)(*(float(i[1]) for i in items))
+            elif typ in ("Integer", "Enumeration"):
+                call, val = "fmi2SetInteger", (c_int * n)(*(int(i[1]) for i in items))
+            elif typ == "Boolean":
+                call, val = "fmi2SetBoolean", (c_int * n)(*(1 if i[1] else 0 for i in items))
+            else:
+                call, val = "fmi2SetString", (ctypes.c_char_p * n)(*(str(i[1]).encode("utf-8") for i in items))
+            self._call(u, call, self.t0, vr, n, val)
+
+    def _get(self, u: Unit, bufs: dict, t: float) -> None:
+        for b in bufs.values():
+            self._call(u, b.get_name, t, b.vr, b.nv, b.val)
+
+    def _set_inputs(self, u: Unit, t: float) -> None:
+        for d, s in u.copies:
+            d[...] = s
+        for b in u.inp.values():
+            self._call(u, b.set_name, t, b.vr, b.nv, b.val)
+
+    def _get_rec(self, u: Unit, t: float, inputs: bool) -> None:
+        for kind, b in u.rec.items():
+            pre = u.rec_pre[kind]
+            lo, hi = (pre, b.n) if inputs else (0, pre)
+            if hi > lo:
+                vr, nv, val = b.part(lo, hi)
+                self._call(u, b.get_name, t, vr, nv, val)
+
+    def initialize(self) -> None:
+        t0, stop = self.t0, float(self.system.stop_time)
+        for u in self.units:
+            self._call(u, "fmi2SetupExperiment", t0, 0, 0.0, t0, 1, stop)
+            self._set_parameters(u)
+        for u in self.units:
+            self._call(u, "fmi2EnterInitializationMode", t0)
+        for name in self.plan.init_order:
+            u = self.by_name[name]
+            for s in u.sources:
+                self._get(s, s.conn, t0)
+            self._set_inputs(u, t0)
+            self._call(u, "fmi2ExitInitializationMode", t0)
+            u.exited = True
+        for u in self.units:  # get all ...
+            self._get(u, u.conn, t0)
+            self._get_rec(u, t0, inputs=False)
+        for u in self.units:  # ... then set all
+            self._set_inputs(u, t0)
+        for u in self.units:
+            self._get_rec(u, t0, inputs=True)
+        self.loop_code.copy_row(0)
+        self.rows_done = 1
+
+    def build_loop(self) -> str:
+        bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.units}
+        self.loop_code = generate(self.plan, bindings, self.halt)
+        return self.loop_code.source
+
+    # -- the loop driver
+
+    def loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
+        plan = self.plan
+        m, n = plan.m, plan.n
+        last_row = n // m
+        chunk = max(1, PROGRESS_CHECK_STEPS // m)
+        advance, tail = self.loop_code.advance, self.loop_code.tail
+        t_last = time.perf_counter()
+        r = 1
+        while r <= last_row:
+            r1 = min(r + chunk, last_row + 1)
+            fail = advance(r, r1)
+            if fail is not None:
+                self._stop(fail)
+                return
+            r = r1
+            self.rows_done = r
+            self.steps_done = (r - 1) * m
+            if progress is not None:
+                now = time.perf_counter()
+                if now - t_last >= PROGRESS_INTERVAL:
+                    t_last = now
+                    progress(self.t0 + self.steps_done * self.h, now - wall0)
+        k0 = last_row * m
+        if k0 < n:
+            fail = tail(k0, n)
+            if fail is not None:
+                self._stop(fail)
+                return
+        self.steps_done = n
+        if progress is not None:
+            progress(self.t0 + n * self.h, time.perf_counter() - wall0)
+
+    def _stop(self, fail) -> None:
+        k, i, call, st, rows = fail
+        self.rows_done = rows
+        self.steps_done = k
+        if i < 0:  # halted on request
+            self.interrupted = self.halt.reason
+            return
+        raise self._fail(self.units[i], call, self.t0 + k * self.h, st)
+
+    # -- teardown and result
+
+    def teardown(self, normal: bool) -> CosimError | None:
+        """Terminate (if healthy and initialized) and free every instance; never raises.
+
+        After ``fmi2Fatal`` no function at all is called on any instance of that
+        FMU, not even ``fmi2FreeInstance`` (FMI 2.0: "it is not possible to call
+        any other function for any of the FMU instances"); the instances are
+        leaked.  pythonfmu 0.7.0 makes this necessary: its exception handler
+        releases the instance's Python objects and its destructor releases them
+        again, which corrupts the interpreter.
+        """
+        first: CosimError | None = None
+        fatal = {u.path for u in self.units if u.failed is not None and u.failed >= 4}
+        for u in self.units:
+            inst = u.inst
+            if inst is None:
+                continue
+            if u.path in fatal:
+                if inst.ptr is not None:
+                    log.warning("%s: not freed after fmi2Fatal of %s (leaked on purpose)", u.name, u.path.name)
+                inst.leak()
+                u.inst = None
+                continue
+            try:
+                st = inst.free(terminate=u.exited and u.failed is None)
+                if st is not None and st > 1:
+                    u.failed = st
+                    if normal and first is None:
+                        first = self._fail(u, "fmi2Terminate", self.t0 + self.steps_done * self.h, st)
+            except Exception as exc:  # pragma: no cover - defensive
+                log.warning("%s: teardown failed: %s", u.name, exc)
+            u.inst = None
+        return first
+
+    def result(self, wall: float, timings: dict[str, float]) -> Result:
+        p = self.plan
+        data = p.recording.rows(self.rows_done, p.t0, p.h, p.m)
+        messages = {u.name: self.sink.of(u.name) for u in self.units}
+        return Result(self.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
+                      interrupted=self.interrupted)
+
+
+def _resolved(system: System) -> Resolution:
+    res = resolve(system)
+    if res.errors:
+        raise SystemDescriptionError(res.errors)
+    return res
+
+
+def loop_source(system: System) -> str:
+    """The Python source of the generated stepping loop (for inspection; no FMU is loaded)."""
+    plan = Plan(_resolved(system))
+
+    def inert(*args) -> int:
+        return 0
+
+    bindings = {u.name: (c_void_p(0), {n: inert for n in fmi.RAW_NAMES}) for u in plan.units}
+    return generate(plan, bindings).source
+
+
+def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:
+    """``results.csv`` and ``system.toml`` of ``result``, each written atomically."""
+    out = Path(out_dir)
+    result.write_csv(out / "results.csv")
+    write_text(out / "system.toml", dump_system(result.system))
+
+
+def run(system: System, out_dir: Union[str, Path, None] = None,
+        progress: Callable[[float, float], None] | None = None, *, halt: Halt | None = None,
+        max_steps: int | None = None, max_record_bytes: int | None = None) -> Result:
+    """Run a co-simulation.
+
+    Parameters
+    ----------
+    system
+        The system; validated first (:func:`cosim.engine.system.validate`).
+    out_dir
+        If given, it is checked to take ``results.csv`` and ``system.toml``
+        before anything is loaded, locked against a second writer for the
+        run, and the two files are written there atomically at the end, also
+        after a failure or an interrupt (with the rows recorded so far).
+    progress
+        Called as ``progress(t_sim, t_wall)`` about every 0.5 s of wall time
+        and at the end; ``t_sim`` [s] simulated, ``t_wall`` [s] elapsed.
+    halt
+        Looked at before every macro-step: once ``halt.request(reason)`` was
+        called, the run stops there (``Result.interrupted``).
+    max_steps, max_record_bytes
+        Bounds (module docstring); None: the environment or the defaults.
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    SystemDescriptionError
+        With every problem found before anything runs (bounds included).
+    cosim.engine.io.OutputDirError
+        If ``out_dir`` cannot be written, or another process writes there.
+    CosimError
+        If an FMU fails; ``.result`` holds the partial result.
+    """
+    wall0 = time.perf_counter()
+    res = _resolved(system)
+    plan = Plan(res, max_steps=max_steps, max_record_bytes=max_record_bytes)
+    lock = None
+    if out_dir is not None:
+        check_writable(out_dir, OUTPUT_FILES)
+        lock = DirectoryLock(out_dir, f"cosim run {system.name}").acquire()
+    try:
+        timings: dict[str, float] = {}
+        with LogSink() as sink:
+            master = Master(plan, sink, halt)
+            for w in plan.warnings:
+                log.info("%s", w)
+            error: BaseException | None = None
+            try:
+                master.load()
+                master.build_loop()
+                master.initialize()
+                t1 = time.perf_counter()
+                timings["setup"] = t1 - wall0
+                master.loop(progress, wall0)
+                timings["loop"] = time.perf_counter() - t1
+            except BaseException as exc:
+                error = exc
+            t2 = time.perf_counter()
+            term_error = master.teardown(normal=error is None)
+            timings["teardown"] = time.perf_counter() - t2
+            timings.setdefault("setup", t2 - wall0)
+            wall = time.perf_counter() - wall0
+            result = master.result(wall, timings)
+        if out_dir is not None:
+            write_outputs(result, out_dir)
+    finally:
+        if lock is not None:
+            lock.release()
+    if error is None:
+        error = term_error
+    if error is not None:
+        if isinstance(error, CosimError):
+            error.messages = result.messages.get(error.component, error.messages)
+            error.result = result
+        raise error
+    return result
