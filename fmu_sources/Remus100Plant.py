@@ -1,0 +1,205 @@
+"""Remus100Plant: Fossen's REMUS 100 at actuator level as an FMU.
+
+Inputs: propeller and fin commands (``cmd.*``), the body-frame wave wrench
+(``wave.*``) and the inertial current (``current.*``), as AuvPlant.
+Outputs: the same ``pose.*`` and ``nu.*`` as AuvPlant (so the controller
+connects unchanged), the velocity through the water ``nu_r.*``, the actuator
+states ``act.n``, ``act.delta_r``, ``act.delta_s`` and the wrench the
+actuators produce ``act.X``, ``act.M``, ``act.N``.
+
+Unlike AuvPlant (where the current enters the kinematics, p' = R v + v_c,
+so ``nu`` is through the water), here ``nu`` is the body velocity over
+ground, as in Fossen's model (p' = R nu); ``nu_r`` is through the water.
+Equations and sources: :mod:`auvppc.remus100`.  Integration: RK4 substeps
+of at most h_int landing exactly on each communication point, inputs held
+over the step; unit quaternion inside.
+"""
+
+from auvppc import remus100 as core
+from auvppc import so3
+from auvppc.remus100 import REMUS100, Remus100Params
+from auvppc_fmi import UNITS, V
+from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
+
+# Units the shared template does not list yet (FMI 2.0 spec example for rpm).
+UNITS.setdefault("rpm", {"rad": 1, "s": -1, "factor": 0.10471975511965977})
+UNITS.setdefault("s/m", {"s": 1, "m": -1})
+
+_AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+_R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # yaw +90 deg, as AuvPlant
+
+#: (name, description) of the physical parameters exposed; defaults, units and sources in Remus100Params.
+_PHYS = (
+    ("m", "rigid-body mass (Fossen's spheroid 31.03 kg; > 0)"),
+    ("Ix", "roll inertia about the CG (> 0)"),
+    ("Iy", "pitch inertia about the CG (> 0)"),
+    ("Iz", "yaw inertia about the CG (> 0)"),
+    ("z_g", "CG below the CO = CB (in [0, diam/2))"),
+    ("B_over_W", "buoyancy over weight (1 = neutral; in [0.5, 1.5])"),
+    ("MA_11", "added mass in surge, Lamb's k1 m (> 0)"),
+    ("MA_22", "added mass in sway, Lamb's k2 m (> 0)"),
+    ("MA_33", "added mass in heave, Lamb's k2 m (> 0)"),
+    ("MA_44", "added inertia in roll, 0.3 Ix (> 0)"),
+    ("MA_55", "added inertia in pitch, Lamb's k' Iy (> 0)"),
+    ("MA_66", "added inertia in yaw, Lamb's k' Iy (> 0)"),
+    ("k_munk", "scale on the Munk terms of C_A (0 = Fossen's model, 1 = full added-mass Coriolis)"),
+    ("T_surge", "linear surge damping time constant, D_11 = M_11/T_surge (> 0)"),
+    ("T_sway", "linear sway damping time constant, D_22 = M_22/T_sway (> 0)"),
+    ("T_heave", "linear heave damping time constant, D_33 = M_33/T_heave (> 0)"),
+    ("zeta_roll", "relative damping in roll, D_44 = 2 zeta w_roll M_44 (> 0)"),
+    ("zeta_pitch", "relative damping in pitch, D_55 = 2 zeta w_pitch M_55 (> 0)"),
+    ("T_yaw", "linear yaw damping time constant, D_66 = M_66/T_yaw (> 0)"),
+    ("k_U", "D_11, D_22 scaled by exp(-k_U U_r) (in [0, 100])"),
+    ("Cd_hull", "hull drag coefficient on the frontal area (> 0)"),
+    ("cd_2d", "Hoerner 2-D cross-flow drag coefficient (> 0)"),
+    ("delta_max_r", "rudder amplitude limit (> 0, < pi/2)"),
+    ("delta_max_s", "stern-plane amplitude limit (> 0, < pi/2)"),
+    ("n_max", "propeller speed limit (> 0)"),
+    ("T_delta", "fin time constant (> 0)"),
+    ("T_n", "propeller time constant (> 0)"),
+)
+_PHYS_NAMES = tuple(n for n, _ in _PHYS)
+
+VARIABLES = (
+    V("cmd.n", "Real", "input", "rpm", "commanded propeller speed (limited to +-n_max)", 0.0),
+    V("cmd.delta_r", "Real", "input", "rad", "commanded rudder angle (limited to +-delta_max_r)", 0.0),
+    V("cmd.delta_s", "Real", "input", "rad", "commanded stern-plane angle (limited to +-delta_max_s)", 0.0),
+    *(V(f"wave.{d}", "Real", "input", u, f"wave {w} in {a}, body frame", 0.0)
+      for d, u, w, a in zip("XYZKMN", ("N",) * 3 + ("N.m",) * 3, ("force",) * 3 + ("torque",) * 3, _AXES)),
+    *(V(f"current.{c}", "Real", "input", "m/s", f"ocean current, inertial {c}", 0.0) for c in "xyz"),
+    *(V(f"pose.{c}", "Real", "output", "m", f"position {c} of the vehicle in the inertial frame")
+      for c in "xyz"),
+    *(V(f"pose.R{i}{j}", "Real", "output", "1",
+        f"rotation matrix R = [n o t] (body to inertial), row {i}, column {j}")
+      for i in (1, 2, 3) for j in (1, 2, 3)),
+    V("pose.roll", "Real", "output", "rad", "ZYX roll angle from R (display only)"),
+    V("pose.pitch", "Real", "output", "rad", "ZYX pitch angle from R (display only; singular at +-90 deg)"),
+    V("pose.yaw", "Real", "output", "rad", "ZYX yaw angle from R (display only)"),
+    *(V(f"nu.{c}", "Real", "output", u, f"{a} velocity in the body frame")
+      for c, u, a in zip("uvwpqr", ("m/s",) * 3 + ("rad/s",) * 3, _AXES)),
+    *(V(f"nu_r.{c}", "Real", "output", "m/s", f"{a} velocity through the water (nu - R^T v_c), body frame")
+      for c, a in zip("uvw", _AXES)),
+    V("act.n", "Real", "output", "rpm", "propeller speed (actuator state)"),
+    V("act.delta_r", "Real", "output", "rad", "rudder angle (actuator state)"),
+    V("act.delta_s", "Real", "output", "rad", "stern-plane angle (actuator state)"),
+    V("act.X", "Real", "output", "N", "surge force of the actuators: thrust after deduction plus fin drag"),
+    V("act.M", "Real", "output", "N.m", "pitch moment of the stern planes"),
+    V("act.N", "Real", "output", "N.m", "yaw moment of the rudder"),
+    V("x0", "Real", "parameter", "m", "initial position x (paper Sec. V)", -65.0),
+    V("y0", "Real", "parameter", "m", "initial position y (paper Sec. V)", -15.0),
+    V("z0", "Real", "parameter", "m", "initial position z (paper Sec. V)", 5.0),
+    *(V(f"R0_{i}{j}", "Real", "parameter", "1",
+        f"initial rotation matrix, row {i}, column {j} (orthonormal within 1e-6, det +1)", _R0[3 * i + j - 4])
+      for i in (1, 2, 3) for j in (1, 2, 3)),
+    *(V(f"{c}0", "Real", "parameter", u, f"initial {a} velocity over ground, body frame", 0.0)
+      for c, u, a in zip("uvwpqr", ("m/s",) * 3 + ("rad/s",) * 3, _AXES)),
+    V("n0", "Real", "parameter", "rpm", "initial propeller speed (within +-n_max)", 0.0),
+    V("delta_r0", "Real", "parameter", "rad", "initial rudder angle (within +-delta_max_r)", 0.0),
+    V("delta_s0", "Real", "parameter", "rad", "initial stern-plane angle (within +-delta_max_s)", 0.0),
+    V("h_int", "Real", "parameter", "s", "largest internal RK4 substep (> 0; <= 0.02 s advised)", 0.01),
+    V("crossflow_vertical", "Boolean", "parameter", None,
+      "cross-flow drag also in heave and pitch (false: sway and yaw only, as Fossen's PVS)", False),
+    *(V(n, "Real", "parameter", core.PARAM_UNITS[n], d, float(getattr(REMUS100, n))) for n, d in _PHYS),
+)
+
+_N_IN = 12
+_OUT0 = 12
+_N_OUT = 33
+
+
+class Remus100Plant(Fmi2Slave):
+    """REMUS 100 AUV (Fossen 2021) with propeller, rudder, stern planes and actuator lags."""
+
+    VARIABLES = VARIABLES
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._x = None
+        self._par = None
+        self._c = None
+        self._h_int = 0.01
+
+    def _outputs_from_state(self):
+        x, c, v = self._x, self._c, self._v
+        U = v[0:_N_IN]
+        R = core.rotation(x)
+        ur, vr, wr = core.relative_velocity(x, U)
+        X, _, _, _, M, N = core.actuator_forces(x[13], x[14], x[15], ur, vr, wr, c)
+        v[_OUT0:_OUT0 + _N_OUT] = ((x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
+                                   + (ur, vr, wr) + x[13:16] + (X, M, N))
+
+    def _params(self):
+        p = self.params(_PHYS_NAMES)
+        p["crossflow_vertical"] = bool(self._v[self.vr("crossflow_vertical")])
+        return p
+
+    def _build(self):
+        """(problems, state, params) from the current parameter values."""
+        v, vr = self._v, self.vr
+        p = self._params()
+        P = Remus100Params(**p)
+        problems = P.problems()
+        R0 = [v[vr(f"R0_{i}{j}")] for i in (1, 2, 3) for j in (1, 2, 3)]
+        bad = so3.rotation_problem(R0, 1e-6, "R0 (R0_11..R0_33)")
+        if bad:
+            problems.append(bad)
+        h_int = v[vr("h_int")]
+        if not h_int > 0:
+            problems.append(f"h_int = {h_int!r} s must be > 0 (the largest RK4 substep)")
+        act = [v[vr(n)] for n in ("n0", "delta_r0", "delta_s0")]
+        if not problems:
+            problems += core.actuator_state_problems(*act, P)
+        if problems:
+            return problems, None, p
+        pos = [v[vr(n)] for n in ("x0", "y0", "z0")]
+        nu = [v[vr(f"{c}0")] for c in "uvwpqr"]
+        return [], core.initial_state(pos, R0, nu, act), p
+
+    def _init_outputs(self):
+        try:
+            problems, x, p = self._build()
+            if not problems:
+                self._x, self._par, self._c = x, p, Remus100Params(**p).compile()
+                self._outputs_from_state()
+                return
+        except Exception:
+            pass  # provisional outputs only; exitInitializationMode reports problems
+        v, vr = self._v, self.vr
+        pos = [v[vr(n)] for n in ("x0", "y0", "z0")]
+        R = [v[vr(f"R0_{i}{j}")] for i in (1, 2, 3) for j in (1, 2, 3)]
+        nu = [v[vr(f"{c}0")] for c in "uvwpqr"]
+        act = [v[vr(n)] for n in ("n0", "delta_r0", "delta_s0")]
+        v[_OUT0:_OUT0 + _N_OUT] = tuple(pos) + tuple(R) + (0.0, 0.0, 0.0) + tuple(nu) + tuple(nu[:3]) + \
+            tuple(act) + (0.0, 0.0, 0.0)
+
+    def _init_model(self):
+        problems, x, p = self._build()
+        if problems:
+            return problems
+        self._x, self._par = x, p
+        self._c = Remus100Params(**p).compile()
+        self._h_int = float(self._v[self.vr("h_int")])
+        self._outputs_from_state()
+        return []
+
+    def _step_model(self, t, h):
+        U = self._v[0:_N_IN]
+        x = core.advance(t, self._x, U, self._c, h, self._h_int)
+        s = sum(x)
+        if not (s - s == 0.0):
+            self._error(f"the state became non-finite in [{t!r}, {t + h!r}]; the inputs were "
+                        f"{dict(zip([s.name for s in VARIABLES[:_N_IN]], U))}; reduce h_int or "
+                        f"check the inputs' magnitude")
+            return False
+        self._x = x
+        self._outputs_from_state()
+        return True
+
+    def _hidden_state(self):
+        return {"x": self._x, "par": self._par, "h_int": self._h_int}
+
+    def _restore_hidden(self, s):
+        self._x = None if s["x"] is None else tuple(s["x"])
+        self._par = None if s["par"] is None else dict(s["par"])
+        self._c = None if self._par is None else Remus100Params(**self._par).compile()
+        self._h_int = s["h_int"]

@@ -1,0 +1,124 @@
+"""Wrench allocation for the REMUS 100: (X, M, N) -> propeller speed and fin angles.
+
+Inverts the actuator model of :mod:`auvppc.remus100` with the same
+parameters (one source of truth, :class:`~auvppc.remus100.Remus100Params`)::
+
+    N = x_r Y_r = -x_r c_r U_rh^2 delta_r        ->  delta_r = -N / (x_r c_r U_rh^2)
+    M = -x_s Z_s = x_s c_s U_rv^2 delta_s        ->  delta_s =  M / (x_s c_s U_rv^2)
+    X = (1 - t) T(n, V_a) - c_r U_rh^2 delta_r^2 - c_s U_rv^2 delta_s^2
+
+with ``c = 1/2 rho A CL_delta``, ``U_rh^2 = u^2 + v^2``, ``U_rv^2 = u^2 +
+w^2`` (measured velocity through the water), ``V_a = w_a |(u, v, w)|`` and
+the thrust map ``T(n) = a n^2 - b V_a n`` for n > 0 [rev/s]
+(``a = rho D^4 KT_0``, ``b = rho D^4 (KT_0 - KT_max) / (J_max D) > 0``),
+``T(n) = -a n^2`` for n <= 0.  The fins are allocated first (their drag
+is then part of the surge demand), the thrust last:
+
+- ``T >= T_min = -(b V_a)^2 / (4 a)``: the larger root
+  ``n = (b V_a + sqrt((b V_a)^2 + 4 a T)) / (2 a)`` (forward branch, the
+  branch that is continuous through T = 0 and increasing in T);
+- ``T < T_min``: reverse, ``n = -sqrt(-T / a)``.
+
+Speed floor.  Fin lift goes as U^2: the exact inverse needs a fin angle
+that grows as 1/U^2 and is infinite at rest.  The angles are therefore
+computed with ``max(U^2, U_min^2)`` (default U_min = 0.5 m/s, our choice:
+below it the rudder at 15 deg makes at most 0.18 N m, less than 10 % of
+its authority at the 1.5 m/s cruise speed, so nothing is lost by not
+asking; and it keeps the command bounded while the vehicle accelerates
+from rest).  Every command is then saturated at the actuator limits, and
+the expected wrench ``alloc.*`` is the forward model at the saturated
+commands and the *measured* speed (not the floored one), so it is what
+the actuators would give in steady state (the lags T_delta = 0.1 s,
+T_n = 1 s are not inverted).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .remus100 import REMUS100, Remus100Params
+
+
+@dataclass(frozen=True)
+class AllocatorParams:
+    """Allocator settings; the vehicle model comes from ``vehicle``."""
+
+    U_min: float = 0.5                       # m/s, speed floor of the fin inversion (our choice, see module)
+    vehicle: Remus100Params = REMUS100       # the plant's parameters (one source of truth)
+
+    def problems(self) -> list[str]:
+        """Human-readable problems (what, which parameter, how to fix); empty if admissible."""
+        out = []
+        if not (isinstance(self.U_min, (int, float)) and not isinstance(self.U_min, bool)
+                and math.isfinite(self.U_min) and self.U_min > 0.0):
+            out.append(f"U_min = {self.U_min!r} m/s must be a finite number > 0 (the fin inversion "
+                       f"divides by max(U, U_min)^2)")
+        out += self.vehicle.problems()
+        return out
+
+
+class Allocation(NamedTuple):
+    """Result of :func:`allocate` (commands, expected wrench, saturation flags)."""
+
+    n: float          # rpm
+    delta_r: float    # rad
+    delta_s: float    # rad
+    X: float          # N
+    M: float          # N.m
+    N: float          # N.m
+    sat_n: bool
+    sat_delta_r: bool
+    sat_delta_s: bool
+
+
+class Allocator:
+    """The inverse actuator model of one vehicle, constants derived once."""
+
+    def __init__(self, params: AllocatorParams = AllocatorParams()):
+        problems = params.problems()
+        if problems:
+            raise ValueError("allocator: " + "; ".join(problems))
+        p = params.vehicle
+        self.params = params
+        self._c = p.compile()
+        rhoD4 = p.rho * p.D_prop ** 4
+        self._a = rhoD4 * p.KT_0                                   # N s^2
+        self._b = rhoD4 * (p.KT_0 - p.KT_max) / (p.J_max * p.D_prop)  # N s^2 / m, > 0
+        self._U2_min = params.U_min ** 2
+
+    def thrust_command(self, T: float, Va: float) -> float:
+        """Propeller speed [rpm] (unsaturated) whose open-water thrust at
+        advance speed ``Va`` [m/s] is ``T`` [N], see the module docstring."""
+        a, bV = self._a, self._b * Va
+        disc = bV * bV + 4.0 * a * T
+        if disc >= 0.0:
+            return 60.0 * (bV + math.sqrt(disc)) / (2.0 * a)
+        return -60.0 * math.sqrt(-T / a)
+
+    def allocate(self, X: float, M: float, N: float, u: float, v: float = 0.0, w: float = 0.0) -> Allocation:
+        """Commands for the wrench (X [N], M [N.m], N [N.m]) at the measured
+        velocity through the water (u, v, w) [m/s]."""
+        c = self._c
+        U_rh2 = u * u + v * v
+        U_rv2 = u * u + w * w
+        dr = -N / (c.x_r * c.c_r * max(U_rh2, self._U2_min))
+        ds = M / (c.x_s * c.c_s * max(U_rv2, self._U2_min))
+        sat_r = abs(dr) > c.dmax_r
+        sat_s = abs(ds) > c.dmax_s
+        if sat_r:
+            dr = math.copysign(c.dmax_r, dr)
+        if sat_s:
+            ds = math.copysign(c.dmax_s, ds)
+        Yr = -c.c_r * U_rh2 * dr
+        Zs = -c.c_s * U_rv2 * ds
+        X_fin = Yr * dr + Zs * ds
+        Va = c.w_a * math.sqrt(U_rh2 + w * w)
+        n = self.thrust_command((X - X_fin) / c.thrust, Va)
+        sat_n = abs(n) > c.n_max
+        if sat_n:
+            n = math.copysign(c.n_max, n)
+        nr = n / 60.0
+        Tp = (c.kT2 * nr * nr + c.kT1 * Va * nr) if nr > 0.0 else c.kT2 * nr * abs(nr)
+        return Allocation(n, dr, ds, c.thrust * Tp + X_fin, -c.x_s * Zs, c.x_r * Yr, sat_n, sat_r, sat_s)
