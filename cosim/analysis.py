@@ -41,6 +41,29 @@ def _col(data: np.ndarray, name: str) -> np.ndarray | None:
     return data[name] if name in (data.dtype.names or ()) else None
 
 
+def json_ready(obj: Any) -> Any:
+    """``obj`` with every non-finite float as None and numpy scalars as Python
+    numbers, so that :func:`json.dumps` writes strict JSON."""
+    if isinstance(obj, Mapping):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path, obj: Any) -> None:
+    """Write ``obj`` as strict, indented JSON, atomically."""
+    import json
+
+    from .engine.io import write_text
+
+    write_text(path, json.dumps(json_ready(obj), indent=2, allow_nan=False) + "\n")
+
+
 def versions() -> dict[str, str]:
     import fmpy
     import pythonfmu
@@ -64,9 +87,22 @@ def summarize(data: np.ndarray, controller_params: Mapping[str, Any] | None = No
         The controller's parameters (FMU names); defaults fill the rest.
     """
     cp = {k: v for k, v in dict(controller_params or {}).items() if k != "strict"}
-    P = PpcParams(**cp)
+    try:
+        P = PpcParams(**cp)
+    except (TypeError, ValueError):  # parameters the controller itself refused: its defaults for the funnels
+        P = PpcParams()
     t = data["time"]
     c = controller + "."
+    if len(t) == 0:  # a run that failed before its first recorded row: a valid, empty outcome
+        out = {"t_start": None, "t_end": None, "samples": 0, "funnel": {}, "violations": None,
+               "funnel_held": None, "steady_state": {}, "control_effort": {}}
+        if wall_time is not None:
+            out["wall_time_s"] = float(wall_time)
+        out["macro_steps"] = int(steps or 0)
+        out["versions"] = versions()
+        if extra:
+            out.update(extra)
+        return out
     out: dict[str, Any] = {"t_start": float(t[0]), "t_end": float(t[-1]), "samples": int(len(t))}
     channels = {}
     for i, ch in enumerate(CHANNELS):

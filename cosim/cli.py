@@ -26,19 +26,23 @@ from . import paths
 SCENARIOS = scenarios.DIR
 
 
+class UsageError(ValueError):
+    """A mistake on the command line (exit status 2, one line, no traceback)."""
+
+
 def scenario_path(name: str) -> Path:
-    """A built-in scenario name (``paper``) or a path to a TOML file; exits with the reason if neither."""
+    """A built-in scenario name (``paper``) or a path to a TOML file."""
     try:
         return scenarios.scenario_path(name)
     except FileNotFoundError as exc:
-        raise SystemExit(f"cosim: {exc}") from None
+        raise UsageError(str(exc)) from None
 
 
 def _parse_sets(items) -> dict:
     out = {}
     for item in items or ():
         if "=" not in item:
-            raise SystemExit(f"cosim: --set {item!r} must look like component.parameter=value")
+            raise UsageError(f"--set {item!r} must look like component.parameter=value")
         k, v = item.split("=", 1)
         out[k.strip()] = v.strip()
     return out
@@ -68,7 +72,7 @@ class Progress:
 def load(args) -> "System":  # noqa: F821
     from .engine.system import apply_overrides
 
-    system = scenarios.load(args.scenario)
+    system = scenarios.load(scenario_path(args.scenario))
     over = _parse_sets(getattr(args, "set", None))
     if getattr(args, "stop_time", None) is not None:
         over["system.stop_time"] = args.stop_time
@@ -89,60 +93,95 @@ def controller_params(system) -> dict:
     return "controller", {}
 
 
-def write_outputs(result, system, out: Path, error: str | None = None) -> dict:
-    """summary.json, trajectory.png and errors.png for a (possibly partial) result."""
-    from .analysis import settling_time, summarize
+#: Files ``run`` writes into its output directory.
+RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png")
+
+
+def failure_record(exc) -> dict:
+    """The ``failure`` entry of ``summary.json`` for a :class:`CosimError`."""
+    from .engine.errors import status_name
+
+    msgs = [str(m) for m in exc.messages[-10:]]
+    return {"component": exc.component, "call": exc.call, "time": exc.time,
+            "status": status_name(exc.status), "detail": exc.detail or None, "messages": msgs,
+            "message": str(exc)}
+
+
+def write_outputs(result, system, out: Path, failure: dict | None = None) -> dict:
+    """summary.json, trajectory.png and errors.png for a (possibly partial, possibly empty) result,
+    each written atomically."""
+    from .analysis import settling_time, summarize, write_json
+    from .engine.io import atomic_path
     from .plots import errors_figure, trajectory_figure
     from auvppc.control import PpcParams
 
     cname, cp = controller_params(system)
     extra = {"scenario": system.name, "algorithm": system.algorithm, "step": system.step,
-             "stop_time": system.stop_time}
-    if error:
-        extra["error"] = error
+             "stop_time": system.stop_time, "time_reached": result.time_reached,
+             "completed": failure is None and result.interrupted is None}
+    if failure:
+        extra["failure"] = failure
+    if result.interrupted:
+        extra["interrupted"] = {"reason": result.interrupted, "time_reached": result.time_reached,
+                                "macro_steps": result.steps}
     summary = summarize(result.data, cp, controller=cname, wall_time=result.wall_time,
                         steps=result.steps, extra=extra)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "summary.json", summary)
     if len(result.data) > 1:
         names = result.data.dtype.names
         comp = {Path(str(c.fmu)).stem: c.name for c in system.components}
-        plant, ref, dist = comp.get("AuvPlant", "plant"), comp.get("ReferenceTrajectory", "reference"), \
-            comp.get("OceanDisturbance", "disturbance")
+        plant = comp.get("AuvPlant", comp.get("Remus100Plant", "plant"))
+        ref, dist = comp.get("ReferenceTrajectory", "reference"), comp.get("OceanDisturbance", "disturbance")
         if f"{plant}.pose.x" in names and f"{ref}.ref.x" in names:
-            trajectory_figure(result.data, out / "trajectory.png", title=f"{system.name}: trajectory",
-                              plant=plant, reference=ref, disturbance=dist)
+            with atomic_path(out / "trajectory.png") as tmp:
+                trajectory_figure(result.data, tmp, title=f"{system.name}: trajectory",
+                                  plant=plant, reference=ref, disturbance=dist)
         if f"{cname}.err.e_d" in names:
             P = PpcParams(**{k: v for k, v in cp.items() if k != "strict"})
-            errors_figure(result.data, out / "errors.png", cp, steady_from=settling_time(P),
-                          controller=cname, title=f"{system.name}: tracking errors and funnels")
+            with atomic_path(out / "errors.png") as tmp:
+                errors_figure(result.data, tmp, cp, steady_from=settling_time(P),
+                              controller=cname, title=f"{system.name}: tracking errors and funnels")
     return summary
 
 
 def cmd_run(args) -> int:
     from .build import ensure_built
-    from .engine.master import CosimError, run
+    from .engine.io import DirectoryLock, check_writable
+    from .engine.master import EXIT_STATUS, CosimError, Halt, run, stop_on_signals
 
-    ensure_built()
     system = load(args)
     out = Path(args.out) if args.out else paths.home() / "runs" / system.name
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable(out, RUN_FILES)
     show = sys.stderr.isatty() and not os.environ.get("CI")
     bar = Progress(system.stop_time, show)
-    try:
-        result = run(system, out_dir=out, progress=bar)
-    except CosimError as exc:
+    halt = Halt()
+    # The lock and the signal handlers cover the run and every file it writes:
+    # a second run to the same directory is refused, and an interrupt while
+    # the files are written lets them finish (they are renamed into place).
+    with DirectoryLock(out, f"cosim run {system.name}"), stop_on_signals(halt):
+        ensure_built()
+        try:
+            result = run(system, out_dir=out, progress=bar, halt=halt)
+        except CosimError as exc:
+            bar.close()
+            print(f"cosim: run failed: {exc}", file=sys.stderr)
+            if exc.result is not None:
+                write_outputs(exc.result, system, out, failure=failure_record(exc))
+                print(f"cosim: the {len(exc.result.data)} rows recorded up to the failure, and summary.json "
+                      f"with the failure, are in {out}", file=sys.stderr)
+            return 1
         bar.close()
-        print(f"cosim: run failed: {exc}", file=sys.stderr)
-        if getattr(exc, "result", None) is not None:
-            write_outputs(exc.result, system, out, error=str(exc))
-            print(f"cosim: partial results written to {out}", file=sys.stderr)
-        return 1
-    bar.close()
-    summary = write_outputs(result, system, out)
+        summary = write_outputs(result, system, out)
+    if result.interrupted:
+        print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s; the "
+              f"{len(result.data)} rows recorded so far are in {out} (summary.json marks the run as "
+              f"interrupted)", file=sys.stderr)
+        return EXIT_STATUS.get(result.interrupted, 1)
     ss = summary.get("steady_state", {})
     peaks = ", ".join(f"{k}: {v['peak_abs_xi']:.3f}" for k, v in summary["funnel"].items())
     print(f"{system.name}: {result.steps} steps of {system.step:g} s ({system.algorithm}) in "
-          f"{result.wall_time:.1f} s, {summary.get('real_time_factor', 0):.1f}x real time")
+          f"{result.wall_time:.1f} s, {summary.get('real_time_factor', 0):.1f}x real time, "
+          f"{summary.get('us_per_macro_step', 0):.1f} us per macro-step")
     print(f"  funnel held: {summary['funnel_held']} (violations: {summary['violations']}); peak |xi|: {peaks}")
     if "e_d_min" in ss:
         print(f"  steady state (t >= {ss['from_time']:.1f} s): e_d in [{ss['e_d_min']:.4f}, {ss['e_d_max']:.4f}] m, "
@@ -166,9 +205,26 @@ def cmd_list(args) -> int:
     return 0
 
 
-def cmd_info(args) -> int:
+def read_fmu_description(path: Path):
+    """The model description of the FMU at ``path``; a :class:`UsageError` naming the file if it is none."""
+    import zipfile
+
     from fmpy import read_model_description
 
+    try:
+        with zipfile.ZipFile(path) as z:
+            if "modelDescription.xml" not in z.namelist():
+                raise UsageError(f"{path}: not an FMU: the archive has no modelDescription.xml")
+        return read_model_description(str(path))
+    except zipfile.BadZipFile:
+        raise UsageError(f"{path}: not an FMU: not a zip archive") from None
+    except UsageError:
+        raise
+    except Exception as exc:  # fmpy raises plain Exceptions for malformed descriptions
+        raise UsageError(f"{path}: unreadable model description: {exc}") from None
+
+
+def cmd_info(args) -> int:
     path = Path(args.fmu)
     if not path.exists():
         cand = paths.fmu_dir() / f"{args.fmu}.fmu"
@@ -178,8 +234,10 @@ def cmd_info(args) -> int:
                 ensure_built()
         path = cand
     if not path.exists():
-        raise SystemExit(f"cosim: no FMU {args.fmu!r} (a path, or one of the built models)")
-    md = read_model_description(str(path))
+        raise UsageError(f"no FMU {args.fmu!r}: give a path to an .fmu file, or one of the built models")
+    if path.is_dir():
+        raise UsageError(f"{path}: is a directory; give a path to an .fmu file")
+    md = read_fmu_description(path)
     print(f"{md.modelName} {md.version or ''}: {md.description or ''}")
     print(f"  FMI {md.fmiVersion}, generated by {md.generationTool}")
     de = md.defaultExperiment
@@ -254,10 +312,46 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _user_errors() -> tuple[type, ...]:
+    """Exceptions that are the user's to fix: one line, exit status 2, no traceback."""
+    from .engine.errors import SystemDescriptionError
+    from .engine.io import OutputDirError
+
+    errors: list[type] = [UsageError, SystemDescriptionError, OutputDirError, FileNotFoundError]
+    try:
+        from .campaign import CampaignSpecError
+
+        errors.append(CampaignSpecError)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(errors)
+
+
 def main(argv=None) -> int:
+    """Run a command; return its exit status (0 ok, 1 failed run, 2 user error, 130/143 interrupted).
+
+    A user error (scenario, TOML, ``--set``, FMU file, output directory) is
+    printed as one line with its location and gives status 2; anything else
+    is a bug and keeps its traceback.
+    """
     args = build_parser().parse_args(argv)
     if getattr(args, "home", None):
         os.environ[paths.ENV_HOME] = str(Path(args.home).expanduser().resolve())
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
-    return args.func(args)
+    try:
+        return args.func(args)
+    except _user_errors() as exc:
+        text = str(exc)
+        if isinstance(exc, FileNotFoundError) and exc.filename:
+            text = f"{exc.filename}: {exc.strerror or 'no such file'}"
+        print(f"cosim {args.command}: {text}", file=sys.stderr)
+        return 2
+
+
+def entry() -> None:
+    """The console script and ``python -m cosim``: :func:`main`, then exit without the
+    interpreter's finalizers (:func:`cosim.engine.master.fmi.hard_exit`)."""
+    from .engine.master.fmi import hard_exit
+
+    hard_exit(main())

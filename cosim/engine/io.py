@@ -25,6 +25,16 @@ __all__ = ["atomic_path", "write_text", "write_bytes", "DirectoryLock", "Directo
            "OutputDirError"]
 
 
+def _umask() -> int:
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+#: Mode of the files written (mkstemp creates 0600; writers expect the umask's).
+FILE_MODE = 0o666 & ~_umask()
+
+
 class OutputDirError(OSError):
     """An output directory or file cannot be written; the message names it and the fix."""
 
@@ -41,9 +51,12 @@ def atomic_path(path: Union[str, Path]) -> Iterator[Path]:
     ``path`` is left as it was.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # hidden, and with the same suffix, so that writers that infer the format
+    # from the extension (matplotlib's savefig) write the right one
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
+    os.chmod(tmp, FILE_MODE)
     try:
         yield tmp
         with open(tmp, "rb+") as f:

@@ -633,6 +633,20 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
         else:
             problems.append(f"override {key!r}: no component {head!r}"
                             f"{_suggest(head, names + ['system', 'recording'])}")
+    for k, example in (("order", "system.order=controller,plant"), ("record", "recording.variables=plant.pose.*")):
+        if k in fields:
+            v = fields[k]
+            if isinstance(v, str):
+                v = [x.strip() for x in v.split(",") if x.strip()]
+            if not (isinstance(v, (list, tuple)) and all(isinstance(x, str) for x in v)):
+                key = "system.order" if k == "order" else "recording.variables"
+                problems.append(f"override {key!r}: {fields[k]!r} must be a list of names, comma-separated on "
+                                f"the command line, e.g. --set {example}")
+            else:
+                fields[k] = list(v)
+    for k in ("name", "algorithm"):
+        if k in fields and not isinstance(fields[k], str):
+            problems.append(f"override 'system.{k}': {fields[k]!r} must be a string")
     if problems:
         raise SystemDescriptionError(problems)
     for k in ("step", "stop_time", "start_time", "output_interval"):

@@ -38,7 +38,7 @@ from typing import Any, Union
 
 from ..errors import LogMessage
 
-__all__ = ["extracted_fmu", "cleanup_extracted", "resource_uri", "LogSink", "Instance", "RAW_NAMES",
+__all__ = ["extracted_fmu", "cleanup_extracted", "hard_exit", "resource_uri", "LogSink", "Instance", "RAW_NAMES",
            "MAX_MESSAGES", "SAFE_TMP"]
 
 #: Log messages kept per component and run (the most recent ones).
@@ -64,6 +64,41 @@ def cleanup_extracted() -> None:
         if key[3] == pid:
             shutil.rmtree(d, ignore_errors=True)
             _EXTRACTED.pop(key, None)
+
+
+def hard_exit(status: int) -> None:
+    """End the process with ``status`` once everything is flushed, skipping the
+    interpreter's finalizers.
+
+    pythonfmu 0.7.0's library destructor (``finalizePythonInterpreter``) reads
+    memory freed earlier (valgrind: an invalid read of a block from
+    ``createInstance``), which aborts some processes at exit ("corrupted
+    double-linked list").  So a process that has loaded FMUs flushes its
+    streams, removes its extraction directories, runs the ``atexit``
+    handlers, and leaves with :func:`os._exit`, before the library
+    destructors run.  Every file the process wrote is already closed (the
+    engine writes atomically).
+    """
+    import logging
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    cleanup_extracted()
+    try:
+        atexit._run_exitfuncs()
+    except Exception:
+        pass
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    os._exit(int(status) if isinstance(status, int) else 1)
 
 
 def _register_cleanup() -> None:
