@@ -1,0 +1,166 @@
+"""LosPidController: the conventional baseline (LOS guidance, PID loops) as an FMU.
+
+The same inputs as PpcController (pose, u, q, r, desired position; no v, w,
+p and no reference derivative) and the same ``tau.*`` outputs, so a system
+description, an SSP or an OSP export swaps one for the other without
+touching a connection.  The law is :mod:`auvppc.lospid`: gains by Fossen's
+pole placement on the nominal 215-kg torpedo, tuned once.
+
+In ``doStep(t_k, h)`` it evaluates the law on the inputs at t_k, holds the
+wrench over [t_k, t_k + h] and advances its filter and integrators over the
+step (forward Euler).  Outputs read after new inputs are set, before the
+``doStep``, are the law on those inputs at t_k with the state at t_k
+(direct feedthrough); nothing advances then.  The filter and integrator
+state is saved with the FMU state.
+
+Bad input: non-finite inputs and a wrong call sequence are refused by the
+template (``fmi2Discard`` with a message); impossible parameters or an
+initial ``pose.R*`` that is not a rotation fail ``exitInitializationMode``
+(``fmi2Fatal`` with the message); a step whose wrench would not be finite
+(inputs of absurd size) is discarded with an error and leaves the state as
+it was.
+"""
+
+import math
+
+from auvppc.lospid import LosPidLaw, LosPidParams, closed_loop_problems
+from auvppc_fmi import V
+from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
+
+_D = LosPidParams()
+
+#: parameter name -> (unit, description); defaults and their sources: auvppc.lospid.LosPidParams
+_PARAMS = {
+    "m_u": ("kg", "nominal surge inertia with added mass, for the gains (215-kg torpedo)"),
+    "X_u": ("kg/s", "nominal linear surge damping, for the gains (<= 0)"),
+    "m_q": ("kg.m2", "nominal pitch inertia with added mass, for the gains"),
+    "M_q": ("kg.m2/s", "nominal linear pitch damping, for the gains (<= 0)"),
+    "m_r": ("kg.m2", "nominal yaw inertia with added mass, for the gains"),
+    "N_r": ("kg.m2/s", "nominal linear yaw damping, for the gains (<= 0)"),
+    "wn_q": ("rad/s", "natural frequency of the pitch PID loop (pole placement)"),
+    "zeta_q": ("1", "damping ratio of the pitch PID loop"),
+    "wn_r": ("rad/s", "natural frequency of the yaw PID loop (pole placement)"),
+    "zeta_r": ("1", "damping ratio of the yaw PID loop"),
+    "wn_p": ("rad/s", "natural frequency of the kinematic position (guidance) loop"),
+    "zeta_p": ("1", "damping ratio of the kinematic position (guidance) loop"),
+    "wn_u": ("rad/s", "natural frequency of the surge speed PI loop"),
+    "zeta_u": ("1", "damping ratio of the surge speed PI loop"),
+    "T_f": ("s", "time constant of the reference-velocity filter (>= 0)"),
+    "u_min": ("m/s", "smallest desired surge speed (>= 0)"),
+    "u_max": ("m/s", "largest desired surge speed (> u_min)"),
+    "theta_max": ("rad", "largest elevation of the LOS direction (in (0, pi/2))"),
+    "v_int_max": ("m/s", "bound of the integral correction of the commanded velocity (> 0)"),
+    "X_max": ("N", "surge force limit, |X| <= X_max"),
+    "M_max": ("N.m", "pitch torque limit, |M| <= M_max"),
+    "N_max": ("N.m", "yaw torque limit, |N| <= N_max"),
+}
+assert tuple(_PARAMS) == tuple(LosPidParams.__dataclass_fields__), "parameter table out of date"
+
+VARIABLES = (
+    *(V(f"pose.{c}", "Real", "input", "m", f"vehicle position {c}, inertial", 0.0) for c in "xyz"),
+    *(V(f"pose.R{i}{j}", "Real", "input", "1", f"rotation matrix R = [n o t], row {i}, column {j}",
+        1.0 if i == j else 0.0) for i in (1, 2, 3) for j in (1, 2, 3)),
+    V("nu.u", "Real", "input", "m/s", "surge velocity (actuated)", 0.0),
+    V("nu.q", "Real", "input", "rad/s", "pitch rate (actuated)", 0.0),
+    V("nu.r", "Real", "input", "rad/s", "yaw rate (actuated)", 0.0),
+    *(V(f"ref.{c}", "Real", "input", "m", f"desired position {c}_d, inertial", 0.0) for c in "xyz"),
+    V("tau.X", "Real", "output", "N", "surge force X, PI speed loop, saturated at +-X_max"),
+    V("tau.M", "Real", "output", "N.m", "pitch torque M, PID on err.theta, saturated at +-M_max"),
+    V("tau.N", "Real", "output", "N.m", "yaw torque N, PID on err.psi, saturated at +-N_max"),
+    V("err.e_d", "Real", "output", "m", "distance error e_d = |p_d - p| (as PPC, eq. (11))"),
+    V("err.e_o", "Real", "output", "1", "transverse orientation error e_o (as PPC, eq. (13))"),
+    V("err.e_t", "Real", "output", "1", "vertical orientation error e_t (as PPC, eq. (14))"),
+    V("err.psi", "Real", "output", "rad",
+      "yaw-plane LOS error atan2(-b_o, b_n), b = R^T d (ssa(psi - psi_d) at zero roll)"),
+    V("err.theta", "Real", "output", "rad",
+      "elevation LOS error atan2(b_t, hypot(b_n, b_o)) (theta - theta_d at zero roll)"),
+    V("err.u", "Real", "output", "m/s", "surge speed error u - u_d"),
+    V("guid.psi_d", "Real", "output", "rad", "azimuth of the LOS direction d, inertial (display)"),
+    V("guid.theta_d", "Real", "output", "rad", "elevation of the LOS direction d, ZYX pitch sign (display)"),
+    V("cmd.u_d", "Real", "output", "m/s", "desired surge speed sat(n . v_c, u_min, u_max)"),
+    *(V(f"est.v{c}", "Real", "output", "m/s", f"estimated reference velocity, inertial {c} (filtered difference)")
+      for c in "xyz"),
+    *(V(f"guid.int_{c}", "Real", "output", "m/s",
+        f"integral correction k_z z of the commanded velocity, inertial {c} (learns the current)")
+      for c in "xyz"),
+    V("sat.X", "Boolean", "output", None, "true while tau.X is at its limit"),
+    V("sat.M", "Boolean", "output", None, "true while tau.M is at its limit"),
+    V("sat.N", "Boolean", "output", None, "true while tau.N is at its limit"),
+    *(V(name, "Real", "parameter", unit, desc, float(getattr(_D, name))) for name, (unit, desc) in _PARAMS.items()),
+)
+
+_OUT0 = 18
+_PARAM_NAMES = tuple(_PARAMS)
+
+
+class LosPidController(Fmi2Slave):
+    """Conventional baseline: LOS guidance with PID loops by pole placement on a nominal model."""
+
+    VARIABLES = VARIABLES
+    FEEDTHROUGH = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._law = None
+        self._s = None
+
+    def _evaluate(self, t):
+        v = self._v
+        return self._law.evaluate(self._s, t, v[0], v[1], v[2], v[3:12], v[12], v[13], v[14],
+                                  v[15], v[16], v[17])
+
+    def _write(self, out) -> None:
+        tau, diag, _ = out
+        v = self._v
+        v[_OUT0:_OUT0 + 18] = tau + diag[:15]
+        v[_OUT0 + 18:_OUT0 + 21] = diag[15:18]
+
+    def _refresh_outputs(self):
+        # outputs read after a set: the law on the new inputs at the current time, nothing advances
+        out = self._evaluate(self._t)
+        if _all_finite(out[0]):
+            self._write(out)
+
+    def _init_outputs(self):
+        try:
+            P = LosPidParams(**self.params(_PARAM_NAMES))
+            if not P.problems():
+                self._law = LosPidLaw(P)
+                self._s = self._law.initial_state(self._t, self._v[15:18])
+                self._write(self._evaluate(self._t))
+        except Exception:
+            pass  # provisional outputs only; exitInitializationMode reports problems
+
+    def _init_model(self):
+        P = LosPidParams(**self.params(_PARAM_NAMES))
+        problems = closed_loop_problems(P, self._v[3:12])
+        if problems:
+            return problems
+        self._law = LosPidLaw(P)
+        self._s = self._law.initial_state(self._t, self._v[15:18])
+        out = self._evaluate(self._t)
+        if not _all_finite(out[0]):
+            return [f"the wrench at t = {self._t!r} s is not finite ({out[0]!r}); check the initial inputs"]
+        self._write(out)
+        return []
+
+    def _step_model(self, t, h):
+        out = self._evaluate(t)
+        if not _all_finite(out[0]):
+            self._error(f"doStep({t!r}, {h!r}): the wrench {out[0]!r} is not finite (inputs too large?); "
+                        f"step refused, state unchanged")
+            return False
+        self._s = self._law.advance(self._s, out, h)
+        self._write(out)
+        return True
+
+    def _hidden_state(self):
+        return {"s": self._s, "params": None if self._law is None else self.params(_PARAM_NAMES)}
+
+    def _restore_hidden(self, s):
+        self._s = s["s"]
+        self._law = None if s["params"] is None else LosPidLaw(LosPidParams(**s["params"]))
+
+
+def _all_finite(xs) -> bool:
+    return all(math.isfinite(x) for x in xs)
