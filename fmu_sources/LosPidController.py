@@ -50,6 +50,7 @@ _PARAMS = {
     "u_max": ("m/s", "largest desired surge speed (> u_min)"),
     "theta_max": ("rad", "largest elevation of the LOS direction (in (0, pi/2))"),
     "v_int_max": ("m/s", "bound of the integral correction of the commanded velocity (> 0)"),
+    "turn_slowdown": ("1", "exponent k of the slow-down in turns, u_d scaled by cos(angle n to LOS)^k (>= 0)"),
     "X_max": ("N", "surge force limit, |X| <= X_max"),
     "M_max": ("N.m", "pitch torque limit, |M| <= M_max"),
     "N_max": ("N.m", "yaw torque limit, |N| <= N_max"),
@@ -77,7 +78,7 @@ VARIABLES = (
     V("err.u", "Real", "output", "m/s", "surge speed error u - u_d"),
     V("guid.psi_d", "Real", "output", "rad", "azimuth of the LOS direction d, inertial (display)"),
     V("guid.theta_d", "Real", "output", "rad", "elevation of the LOS direction d, ZYX pitch sign (display)"),
-    V("cmd.u_d", "Real", "output", "m/s", "desired surge speed sat(n . v_c, u_min, u_max)"),
+    V("cmd.u_d", "Real", "output", "m/s", "desired surge speed sat(n . v_c, u_min, u_max), slowed in turns"),
     *(V(f"est.v{c}", "Real", "output", "m/s", f"estimated reference velocity, inertial {c} (filtered difference)")
       for c in "xyz"),
     *(V(f"guid.int_{c}", "Real", "output", "m/s",

@@ -41,11 +41,18 @@ forward Euler over the step (:meth:`LosPidLaw.advance`).
    saturated, and |k_z z| <= v_int_max.
 
 3. Surge speed loop.  The desired surge speed is the along-axis part of the
-   commanded velocity, saturated::
+   commanded velocity, saturated, and slowed while the vehicle turns::
 
-       u_d = sat(n . v_c, u_min, u_max) = sat(n.(vh + k_z z) + k_e (e . n))
+       u_d = sat(n . v_c, u_min, u_max) (max(b_n, 0))^turn_slowdown
+       n . v_c = n.(vh + k_z z) + k_e (e . n)
 
-   (a reference speed plus a gain times the along-track error e . n).  Then
+   (a reference speed plus a gain times the along-track error e . n;
+   b_n = n . d is the cosine of the angle from n to the LOS direction).  The
+   slow-down (cos^2 by default; our choice) is what lets the nominal vehicle
+   turn before it is fast: without it, the full thrust takes it to 5 m/s
+   within a second of the paper's start, 45 deg off its course, where the
+   Munk moment (m_u - m_v) u v exceeds the 760 N m torque limit and it
+   tumbles.  At steady state b_n = 1 - O(1e-7): no effect.  Then
    X = -(Kp_u e_u + Ki_u I_u), e_u = u - u_d, I_u' = e_u.  On the nominal
    surge model m_u u' - X_u u = X this gives
    m_u s^2 + (Kp_u - X_u) s + Ki_u; placing it at w_u, zeta_u is Fossen's
@@ -176,11 +183,13 @@ class LosPidParams:
     u_max: float = 6.0      # m/s, largest desired surge speed (the helix needs 4.32 through the water)
     theta_max: float = 1.3  # rad, largest LOS elevation (74.5 deg; the helix needs 47 deg)
     v_int_max: float = 4.0  # m/s, bound of the integral correction |k_z z| (the current it can learn)
-    # actuator limits (our choice): the order of PPC's own peaks on the paper scenario
-    # (647 N, 369 N m, 676 N m); with 400 N m the yaw loop loses the Munk moment and diverges
-    X_max: float = 1000.0   # N
-    M_max: float = 700.0    # N m
-    N_max: float = 700.0    # N m
+    turn_slowdown: float = 2.0  # 1, u_d is scaled by cos(angle from n to d)^turn_slowdown (0 = off)
+    # actuator limits: the largest wrench PPC's saturated law can give, k T(XI_SAT) with
+    # T(XI_SAT) = ln(1.999/0.001) = 7.6 (auvppc.funnel), so neither controller gets more
+    # actuator than the other; with 400 N m the yaw loop loses to the Munk moment and diverges
+    X_max: float = 3800.0   # N, PPC: k_u = 500 N -> 3800 N
+    M_max: float = 760.0    # N m, PPC: k_q = 100 N m -> 760 N m
+    N_max: float = 760.0    # N m, PPC: k_r = 100 N m -> 760 N m
 
     def problems(self) -> list[str]:
         """Problems with the parameters; empty if none."""
@@ -197,6 +206,8 @@ class LosPidParams:
                      "X_max", "M_max", "N_max", "v_int_max"):
             if not getattr(self, name) > 0:
                 out.append(f"{name} = {getattr(self, name)!r} must be > 0")
+        if not self.turn_slowdown >= 0:
+            out.append(f"turn_slowdown = {self.turn_slowdown!r} must be >= 0 (0 = no slowing in turns)")
         if not self.T_f >= 0:
             out.append(f"T_f = {self.T_f!r} s must be >= 0 (0 = unfiltered difference)")
         if not 0 < self.theta_max < 0.5 * math.pi:
@@ -309,18 +320,21 @@ class LosPidLaw:
             hor = math.hypot(dx, dy)
         psi_d = math.atan2(dy, dx)
         theta_d = math.atan2(-dz, hor)
-        # 3. surge speed command and loop
-        u_raw = n1 * cx + n2 * cy + n3 * cz
-        u_d = min(max(u_raw, P.u_min), P.u_max)
-        e_u = u - u_d
-        X_raw = -(g.Kp_u * e_u + g.Ki_u * I_u)
-        X = min(max(X_raw, -P.X_max), P.X_max)
-        # 4. attitude errors in body axes
+        # 3. attitude errors in body axes
         b_n = n1 * dx + n2 * dy + n3 * dz
         b_o = o1 * dx + o2 * dy + o3 * dz
         b_t = t1 * dx + t2 * dy + t3 * dz
         e_ps = math.atan2(-b_o, b_n)
         e_th = math.atan2(b_t, math.hypot(b_n, b_o))
+        # 4. surge speed command (slowed while turning) and loop
+        u_raw = n1 * cx + n2 * cy + n3 * cz
+        speed_sat = not P.u_min <= u_raw <= P.u_max
+        u_d = min(max(u_raw, P.u_min), P.u_max)
+        if b_n < 1.0:
+            u_d *= max(b_n, 0.0) ** P.turn_slowdown
+        e_u = u - u_d
+        X_raw = -(g.Kp_u * e_u + g.Ki_u * I_u)
+        X = min(max(X_raw, -P.X_max), P.X_max)
         # 5. attitude PID
         M_raw = -(g.Kp_q * e_th + g.Kd_q * q + g.Ki_q * I_th)
         N_raw = -(g.Kp_r * e_ps + g.Kd_r * r + g.Ki_r * I_ps)
@@ -335,7 +349,7 @@ class LosPidLaw:
             e_o = e_t = 0.0
         sat = (X != X_raw, M != M_raw, N != N_raw)
         diag = (e_d, e_o, e_t, e_ps, e_th, e_u, psi_d, theta_d, u_d, vx, vy, vz, ix, iy, iz) + sat
-        upd = (t, xd, yd, zd, vx, vy, vz, ex, ey, ez, u_raw != u_d, e_u, e_th, e_ps, X_raw, M_raw, N_raw)
+        upd = (t, xd, yd, zd, vx, vy, vz, ex, ey, ez, speed_sat, e_u, e_th, e_ps, X_raw, M_raw, N_raw)
         return (X, M, N), diag, upd
 
     def advance(self, s: tuple, out: tuple, h: float) -> tuple:
