@@ -4,17 +4,24 @@ Inputs: control wrench tau (X, M, N), wave wrench (X..N), inertial current.
 Outputs: pose (position, R = [n o t], ZYX angles for display), body velocities.
 Integration: RK4 substeps of at most h_int landing exactly on each
 communication point, inputs held over the step; unit quaternion inside.
+
+Cost bound: a ``doStep`` that needs more than ``MAX_SUBSTEPS`` (100,000) RK4
+substeps of ``h_int`` (about 1.2 s of pure-Python RK4 here) is refused with
+``fmi2Discard`` and a message naming ``h_int``: split the step or raise
+``h_int``.  At the default h_int = 1 ms that is a step of at most 100 s.
 """
 
-from auvppc import plant, so3
-from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215
-from auvppc_fmi import V
+from auvppc import paper, plant, so3
+from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215, VehicleParams
+from auvppc_fmi import V, span, value_references
 from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 _MASS_UNITS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
 _DAMP_UNITS = ("kg/s", "kg/s", "kg/s", "kg.m2/s", "kg.m2/s", "kg.m2/s")
 _AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
-_R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # yaw +90 deg: a proper R close to the paper's
+_R0 = paper.R0  # yaw +90 deg: a proper R close to the paper's
+#: Most RK4 substeps one doStep may take (our choice: about 1.2 s of RK4 at 12 us each).
+MAX_SUBSTEPS = 100_000
 
 VARIABLES = (
     V("tau.X", "Real", "input", "N", "control force along the surge axis n", 0.0),
@@ -35,23 +42,34 @@ VARIABLES = (
     V("pose.yaw", "Real", "output", "rad", "ZYX yaw angle from R (display only)"),
     *(V(f"nu.{c}", "Real", "output", u, f"{a} velocity in the body frame")
       for c, u, a in zip("uvwpqr", ("m/s",) * 3 + ("rad/s",) * 3, _AXES)),
-    *(V(n, "Real", "parameter", u, f"{a} inertia including added mass (must be > 0)", getattr(TORPEDO_215, n))
-      for n, u, a in zip(MASS_NAMES, _MASS_UNITS, _AXES)),
-    *(V(n, "Real", "parameter", u, f"linear {a} damping (must be < 0)", getattr(TORPEDO_215, n))
+    *(V(n, "Real", "parameter", u, f"{a} inertia including added mass (must be > 0)", getattr(TORPEDO_215, n),
+        min=0.0) for n, u, a in zip(MASS_NAMES, _MASS_UNITS, _AXES)),
+    *(V(n, "Real", "parameter", u, f"linear {a} damping (must be < 0)", getattr(TORPEDO_215, n), max=0.0)
       for n, u, a in zip(DAMPING_NAMES, _DAMP_UNITS, _AXES)),
-    V("x0", "Real", "parameter", "m", "initial position x (paper Sec. V)", -65.0),
-    V("y0", "Real", "parameter", "m", "initial position y (paper Sec. V)", -15.0),
-    V("z0", "Real", "parameter", "m", "initial position z (paper Sec. V)", 5.0),
+    *(V(f"{c}0", "Real", "parameter", "m", f"initial position {c} (paper Sec. V)", x)
+      for c, x in zip("xyz", paper.P0)),
     *(V(f"R0_{i}{j}", "Real", "parameter", "1",
-        f"initial rotation matrix, row {i}, column {j} (orthonormal within 1e-6, det +1)", _R0[3 * i + j - 4])
-      for i in (1, 2, 3) for j in (1, 2, 3)),
+        f"initial rotation matrix, row {i}, column {j} (orthonormal within 1e-6, det +1)", _R0[3 * i + j - 4],
+        min=-1.0 - 1e-6, max=1.0 + 1e-6) for i in (1, 2, 3) for j in (1, 2, 3)),
     *(V(f"{c}0", "Real", "parameter", u, f"initial {a} velocity", 0.0)
       for c, u, a in zip("uvwpqr", ("m/s",) * 3 + ("rad/s",) * 3, _AXES)),
-    V("h_int", "Real", "parameter", "s", "largest internal RK4 substep (must be > 0)", 0.001),
+    V("h_int", "Real", "parameter", "s", "largest internal RK4 substep (must be > 0)", 0.001, min=0.0),
 )
 
-_IN = slice(0, 12)
-_OUT0 = 12
+# Named value references (the Reference-FMUs' config.h), derived from the table above.
+VR = value_references(VARIABLES)
+_R_NAMES = tuple(f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
+#: tau (3), wave (6), current (3): the order of plant.rhs's input vector U
+_IN = span(VARIABLES, ["tau.X", "tau.M", "tau.N", *(f"wave.{d}" for d in "XYZKMN"),
+                       *(f"current.{c}" for c in "xyz")])
+#: position (3), R (9), ZYX angles (3), nu (6)
+_OUT = span(VARIABLES, ["pose.x", "pose.y", "pose.z", *(f"pose.{n}" for n in _R_NAMES), "pose.roll",
+                        "pose.pitch", "pose.yaw", *(f"nu.{c}" for c in "uvwpqr")])
+_EULER = span(VARIABLES, ["pose.roll", "pose.pitch", "pose.yaw"])
+_P0 = span(VARIABLES, ["x0", "y0", "z0"])
+_R0S = span(VARIABLES, [f"R0_{n[1:]}" for n in _R_NAMES])
+_NU0 = span(VARIABLES, [f"{c}0" for c in "uvwpqr"])
+_H_INT = VR["h_int"]
 
 
 class AuvPlant(Fmi2Slave):
@@ -64,48 +82,51 @@ class AuvPlant(Fmi2Slave):
         self._x = None
         self._par = None
         self._h_int = 0.001
+        self._h_max = MAX_SUBSTEPS * 0.001
 
     def _init_outputs(self):
-        v, vr = self._v, self.vr
-        pos = [v[vr(n)] for n in ("x0", "y0", "z0")]
-        R = [v[vr(f"R0_{i}{j}")] for i in (1, 2, 3) for j in (1, 2, 3)]
-        nu = [v[vr(f"{c}0")] for c in "uvwpqr"]
-        self._write(tuple(pos) + tuple(R) + (0.0, 0.0, 0.0) + tuple(nu), euler=False)
+        v = self._v
+        self._write(tuple(v[_P0]) + tuple(v[_R0S]) + (0.0, 0.0, 0.0) + tuple(v[_NU0]), euler=False)
 
     def _write(self, y, euler=True):
         """y = pos(3) + R(9) + angles(3) + nu(6)."""
         v = self._v
-        v[_OUT0:_OUT0 + 21] = y
+        v[_OUT] = y
         if euler:
-            v[_OUT0 + 12:_OUT0 + 15] = so3.rot_to_euler_zyx(y[3:12])
+            v[_EULER] = so3.rot_to_euler_zyx(y[3:12])
 
     def _outputs_from_state(self):
         x = self._x
         R = plant.rotation(x)
-        self._v[_OUT0:_OUT0 + 21] = (x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
+        self._v[_OUT] = (x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
 
     def _init_model(self):
-        from auvppc.vehicle import VehicleParams
         p = self.params(MASS_NAMES + DAMPING_NAMES)
         problems = VehicleParams(**p).problems()
-        R0 = [self._v[self.vr(f"R0_{i}{j}")] for i in (1, 2, 3) for j in (1, 2, 3)]
+        v = self._v
+        R0 = v[_R0S]
         bad = so3.rotation_problem(R0, 1e-6, "R0 (R0_11..R0_33)")
         if bad:
             problems.append(bad)
-        h_int = self._v[self.vr("h_int")]
+        h_int = v[_H_INT]
         if not h_int > 0:
             problems.append(f"h_int = {h_int!r} s must be > 0 (the largest RK4 substep)")
         if problems:
             return problems
         self._par = VehicleParams(**p).as_tuple()
         self._h_int = float(h_int)
-        pos = [self._v[self.vr(n)] for n in ("x0", "y0", "z0")]
-        nu = [self._v[self.vr(f"{c}0")] for c in "uvwpqr"]
-        self._x = plant.initial_state(pos, R0, nu)
+        self._h_max = MAX_SUBSTEPS * self._h_int
+        self._x = plant.initial_state(v[_P0], R0, v[_NU0])
         self._outputs_from_state()
         return []
 
     def _step_model(self, t, h):
+        if h > self._h_max and plant.substeps(h, self._h_int) > MAX_SUBSTEPS:
+            self._error(f"step h = {h!r} s needs {plant.substeps(h, self._h_int)} RK4 substeps of "
+                        f"h_int = {self._h_int!r} s, more than MAX_SUBSTEPS = {MAX_SUBSTEPS} per doStep "
+                        f"(about 1.2 s of computation); split the step into steps of at most "
+                        f"{self._h_max!r} s or raise h_int")
+            return False
         x = plant.advance(t, self._x, self._v[_IN], self._par, h, self._h_int)
         s = sum(x)
         if not (s - s == 0.0):
@@ -124,3 +145,4 @@ class AuvPlant(Fmi2Slave):
         self._x = None if s["x"] is None else tuple(s["x"])
         self._par = None if s["par"] is None else tuple(s["par"])
         self._h_int = s["h_int"]
+        self._h_max = MAX_SUBSTEPS * self._h_int

@@ -8,8 +8,8 @@ values at t + h.  The same ``seed`` gives bitwise the same outputs.
 """
 
 from auvppc import disturbance as dist
-from auvppc.disturbance import WAVE_DOFS, DisturbanceParams
-from auvppc_fmi import V
+from auvppc.disturbance import N_SINES_MAX, SEED_MAX, SEED_MIN, WAVE_DOFS, DisturbanceParams
+from auvppc_fmi import V, span, value_references
 from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 _D = DisturbanceParams()
@@ -24,25 +24,31 @@ VARIABLES = (
     V("current_y", "Real", "parameter", "m/s", "constant current, inertial y (paper: -2.5)", _D.current_y),
     V("current_z", "Real", "parameter", "m/s", "constant current, inertial z (paper: 0)", _D.current_z),
     V("gm_speed_sigma", "Real", "parameter", "m/s",
-      "stationary std of the Gauss-Markov current-speed drift (0 = off)", _D.gm_speed_sigma),
+      "stationary std of the Gauss-Markov current-speed drift (0 = off)", _D.gm_speed_sigma, min=0.0),
     V("gm_dir_sigma", "Real", "parameter", "rad",
-      "stationary std of the Gauss-Markov current-direction drift about z (0 = off)", _D.gm_dir_sigma),
-    V("gm_tau", "Real", "parameter", "s", "correlation time of the Gauss-Markov drifts (> 0)", _D.gm_tau),
-    V("n_sines", "Integer", "parameter", None, "number of sinusoids per DOF (paper: 3)", _D.n_sines),
+      "stationary std of the Gauss-Markov current-direction drift about z (0 = off)", _D.gm_dir_sigma, min=0.0),
+    V("gm_tau", "Real", "parameter", "s", "correlation time of the Gauss-Markov drifts (> 0)", _D.gm_tau, min=0.0),
+    V("n_sines", "Integer", "parameter", None, f"number of sinusoids per DOF (paper: 3; at most {N_SINES_MAX})",
+      _D.n_sines, min=0, max=N_SINES_MAX),
     V("amp_min", "Real", "parameter", "1", "smallest sinusoid amplitude, in N or N.m before the gain "
       "(paper: 0.1)", _D.amp_min),
     V("amp_max", "Real", "parameter", "1", "largest sinusoid amplitude, in N or N.m before the gain "
       "(paper: 1, >= amp_min)", _D.amp_max),
     V("freq_min", "Real", "parameter", "rad/s", "smallest sinusoid frequency (paper: 0.01, unit not stated; "
-      "read as rad/s)", _D.freq_min),
+      "read as rad/s)", _D.freq_min, min=0.0),
     V("freq_max", "Real", "parameter", "rad/s", "largest sinusoid frequency (paper: 0.1, >= freq_min)",
-      _D.freq_max),
+      _D.freq_max, min=0.0),
     *(V(f"gain_{d}", "Real", "parameter", "1", f"gain on the wave {_DOF_WHAT[d]} (scale to the vehicle)", 1.0)
       for d in WAVE_DOFS),
-    V("seed", "Integer", "parameter", None, "seed of the random draws (same seed, same outputs)", _D.seed),
+    V("seed", "Integer", "parameter", None, "seed of the random draws (same seed, same outputs)", _D.seed,
+      min=SEED_MIN, max=SEED_MAX),
 )
 
 _PARAM_NAMES = tuple(DisturbanceParams.__dataclass_fields__)
+# Named value references (the Reference-FMUs' config.h), derived from the table above.
+VR = value_references(VARIABLES)
+#: current (3) then waves (6): the order of CurrentDrift.current() + waves()
+_OUT = span(VARIABLES, [*(f"current.{c}" for c in "xyz"), *(f"wave.{d}" for d in WAVE_DOFS)])
 
 
 class OceanDisturbance(Fmi2Slave):
@@ -62,7 +68,7 @@ class OceanDisturbance(Fmi2Slave):
         return DisturbanceParams(**p)
 
     def _write(self, t):
-        self._v[0:9] = self._drift.current() + dist.waves(t, self._table)
+        self._v[_OUT] = self._drift.current() + dist.waves(t, self._table)
 
     def _init_outputs(self):
         P = self._params()
@@ -76,6 +82,10 @@ class OceanDisturbance(Fmi2Slave):
         problems = P.problems()
         if problems:
             return problems
+        bound = P.n_sines * max(abs(P.amp_min), abs(P.amp_max)) * max(abs(g) for g in P.gains())
+        if not bound < 1e300:
+            return [f"the wave wrench could overflow: n_sines * max|amp| * max|gain| = {bound!r}; use "
+                    f"physical amplitudes and gains"]
         self._table = dist.draw_waves(P)
         self._drift = dist.CurrentDrift(P)
         self._write(self._t)

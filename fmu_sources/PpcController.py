@@ -12,11 +12,24 @@ at t_k (direct feedthrough); the funnel bookkeeping happens in ``doStep``.
 Funnel exit (|xi| >= 1 at a communication point): with ``strict`` the step is
 discarded with an error; otherwise xi is saturated at +-(1 - 1e-3) for the
 law, ``funnel.ok`` goes false, ``funnel.violations`` counts the exits
-(episodes) and each episode is logged once, when it starts.
+(episodes), ``funnel.first_exit_time`` / ``funnel.first_exit_channel`` give
+the first one (-1 s and 0 until then) and each episode is logged once, when it
+starts (``auvppc.funnel.FunnelMonitor`` keeps the books).
+
+Input start values: the paper scenario's start (p(0) = (-65, -15, 5) m,
+R(0) = yaw +90 deg, at rest) and its reference at t = 0, (-50, 0, 0) m
+(``auvppc.paper``), an admissible initial state: alone, with nothing set, the
+controller runs and returns the paper's t = 0 wrench.  A connected run sets
+the inputs before ``fmi2ExitInitializationMode``, so they change nothing there.
+
+A finite but absurd input (``pose.x = 1e300``) that makes an output
+non-finite is refused: ``fmi2Discard`` with a message naming the inputs.
 """
 
+from auvppc import paper
 from auvppc.control import CHANNELS, PpcLaw, PpcParams, admissibility_problems
-from auvppc_fmi import V
+from auvppc.funnel import NO_EXIT_CHANNEL, NO_EXIT_TIME, FunnelMonitor
+from auvppc_fmi import V, span, value_references
 from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 from pythonfmu.enums import Fmi2Status
 
@@ -26,14 +39,16 @@ _K_UNIT = {"d": "m/s", "o": "rad/s", "t": "rad/s", "u": "N", "q": "N.m", "r": "N
 _WHAT = {"d": "distance e_d", "o": "transverse orientation e_o", "t": "vertical orientation e_t",
          "u": "surge velocity u - u_d", "q": "pitch rate q - q_d", "r": "yaw rate r - r_d"}
 
+_R_NAMES = tuple(f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
+
 VARIABLES = (
-    *(V(f"pose.{c}", "Real", "input", "m", f"vehicle position {c}, inertial", 0.0) for c in "xyz"),
-    *(V(f"pose.R{i}{j}", "Real", "input", "1", f"rotation matrix R = [n o t], row {i}, column {j}",
-        1.0 if i == j else 0.0) for i in (1, 2, 3) for j in (1, 2, 3)),
-    V("nu.u", "Real", "input", "m/s", "surge velocity (actuated)", 0.0),
-    V("nu.q", "Real", "input", "rad/s", "pitch rate (actuated)", 0.0),
-    V("nu.r", "Real", "input", "rad/s", "yaw rate (actuated)", 0.0),
-    *(V(f"ref.{c}", "Real", "input", "m", f"desired position {c}_d, inertial", 0.0) for c in "xyz"),
+    *(V(f"pose.{c}", "Real", "input", "m", f"vehicle position {c}, inertial", x) for c, x in zip("xyz", paper.P0)),
+    *(V(f"pose.{n}", "Real", "input", "1", f"rotation matrix R = [n o t], row {n[1]}, column {n[2]}", x)
+      for n, x in zip(_R_NAMES, paper.R0)),
+    V("nu.u", "Real", "input", "m/s", "surge velocity (actuated)", paper.UQR0[0]),
+    V("nu.q", "Real", "input", "rad/s", "pitch rate (actuated)", paper.UQR0[1]),
+    V("nu.r", "Real", "input", "rad/s", "yaw rate (actuated)", paper.UQR0[2]),
+    *(V(f"ref.{c}", "Real", "input", "m", f"desired position {c}_d, inertial", x) for c, x in zip("xyz", paper.REF0)),
     V("tau.X", "Real", "output", "N", "surge force X, eq. (16)"),
     V("tau.M", "Real", "output", "N.m", "pitch torque M, eq. (16)"),
     V("tau.N", "Real", "output", "N.m", "yaw torque N, eq. (16)"),
@@ -51,20 +66,44 @@ VARIABLES = (
       for c in CHANNELS),
     V("funnel.ok", "Boolean", "output", None, "true while every |xi| < 1 at this communication point"),
     V("funnel.violations", "Integer", "output", None, "number of funnel exits (episodes) so far"),
-    *(V(f"k_{c}", "Real", "parameter", _K_UNIT[c], f"gain k_{c} of eqs. (15)-(16) (> 0)", getattr(_D, f"k_{c}"))
-      for c in CHANNELS),
+    *(V(f"k_{c}", "Real", "parameter", _K_UNIT[c], f"gain k_{c} of eqs. (15)-(16) (> 0)", getattr(_D, f"k_{c}"),
+        min=0.0) for c in CHANNELS),
     *(v for c in CHANNELS for v in (
         V(f"rho_{c}_0", "Real", "parameter", _RHO_UNIT[c], f"rho_{c}(0) of the {_WHAT[c]} funnel",
-          getattr(_D, f"rho_{c}_0")),
+          getattr(_D, f"rho_{c}_0"), min=0.0, max=1.0 if c in "ot" else None),  # conditions b, c: < 1
         V(f"rho_{c}_inf", "Real", "parameter", _RHO_UNIT[c], f"steady-state rho_{c}",
-          getattr(_D, f"rho_{c}_inf")),
-        V(f"l_{c}", "Real", "parameter", "1/s", f"convergence rate of rho_{c}", getattr(_D, f"l_{c}")))),
-    V("rho_low", "Real", "parameter", "m", "lower bound of e_d (underline rho_d of the paper, > 0)", _D.rho_low),
+          getattr(_D, f"rho_{c}_inf"), min=0.0),
+        V(f"l_{c}", "Real", "parameter", "1/s", f"convergence rate of rho_{c}", getattr(_D, f"l_{c}"), min=0.0))),
+    V("rho_low", "Real", "parameter", "m", "lower bound of e_d (underline rho_d of the paper, > 0)", _D.rho_low,
+      min=0.0),
     V("strict", "Boolean", "parameter", None, "fail the step on a funnel exit instead of saturating", False),
+    # added after the parameters, so that every earlier value reference stays what it was
+    V("funnel.first_exit_time", "Real", "output", "s",
+      f"time of the first funnel exit; {NO_EXIT_TIME:g} until one happens"),
+    V("funnel.first_exit_channel", "Integer", "output", None,
+      "channel of the first funnel exit: 0 = none yet, 1..6 = d, o, t, u, q, r"),
 )
 
-_N_IN = 18
-_OUT0 = 18
+# Named value references (the Reference-FMUs' config.h), derived from the table above.
+VR = value_references(VARIABLES)
+_POSE = span(VARIABLES, ["pose.x", "pose.y", "pose.z"])
+_ROT = span(VARIABLES, [f"pose.{n}" for n in _R_NAMES])
+_UQR = span(VARIABLES, ["nu.u", "nu.q", "nu.r"])
+_REF = span(VARIABLES, ["ref.x", "ref.y", "ref.z"])
+_INPUTS = span(VARIABLES, ["pose.x", "pose.y", "pose.z", *(f"pose.{n}" for n in _R_NAMES), "nu.u", "nu.q", "nu.r",
+                           "ref.x", "ref.y", "ref.z"])
+#: the law's outputs in the order of PpcLaw.evaluate: tau, err, cmd, xi, rho
+_LAW_OUT = span(VARIABLES, ["tau.X", "tau.M", "tau.N", "err.e_d", "err.e_o", "err.e_t", "cmd.u_d", "cmd.q_d",
+                            "cmd.r_d", *(f"xi.{c}" for c in CHANNELS), *(f"rho.{c}" for c in CHANNELS)])
+_PEAKS = span(VARIABLES, [f"xi_peak.{c}" for c in CHANNELS])
+_OK = VR["funnel.ok"]
+_VIOLATIONS = VR["funnel.violations"]
+_FIRST_T = VR["funnel.first_exit_time"]
+_FIRST_CH = VR["funnel.first_exit_channel"]
+_STRICT = VR["strict"]
+_X, _Y, _Z = (VR[f"pose.{c}"] for c in "xyz")
+_U, _Q, _R = VR["nu.u"], VR["nu.q"], VR["nu.r"]
+_XD, _YD, _ZD = (VR[f"ref.{c}"] for c in "xyz")
 _PARAM_NAMES = tuple(f.name for f in PpcParams.__dataclass_fields__.values())
 
 
@@ -78,90 +117,116 @@ class PpcController(Fmi2Slave):
         super().__init__(**kwargs)
         self._law = None
         self._strict = False
-        self._violations = 0
-        self._in_episode = False
-        self._peak = [0.0] * 6
+        self._mon = FunnelMonitor()
+        v = self._v
+        v[_FIRST_T] = NO_EXIT_TIME
+        v[_FIRST_CH] = NO_EXIT_CHANNEL
+        v[_OK] = True
 
     def _evaluate(self, t):
         v = self._v
-        R = v[3:12]
-        return self._law.evaluate(t - self._t_start, v[0], v[1], v[2], R, v[12], v[13], v[14],
-                                  v[15], v[16], v[17])
+        return self._law.evaluate(t - self._t_start, v[_X], v[_Y], v[_Z], v[_ROT], v[_U], v[_Q], v[_R],
+                                  v[_XD], v[_YD], v[_ZD])
+
+    def _non_finite(self, out) -> str | None:
+        """None if every output of the law is finite, else the refusal text."""
+        tau, err, cmd, xi, rho, _ = out
+        s = sum(tau) + sum(err) + sum(cmd) + sum(xi) + sum(rho)
+        if s - s == 0.0:
+            return None
+        names = [spec.name for spec in VARIABLES[_LAW_OUT]]
+        bad = [f"{n} = {x!r}" for n, x in zip(names, tau + err + cmd + xi + rho) if not (x - x == 0.0)]
+        inputs = ", ".join(f"{spec.name} = {x!r}" for spec, x in zip(VARIABLES[_INPUTS], self._v[_INPUTS]))
+        return (f"the law gives non-finite outputs ({', '.join(bad)}) for the finite inputs {inputs}; "
+                f"inputs must be of a physical magnitude (positions and distances far below 1e150 m)")
 
     def _write(self, out, track: bool = True):
         """Write the law's outputs; ``track`` also updates the running peaks."""
         tau, err, cmd, xi, rho, violated = out
         v = self._v
-        v[_OUT0:_OUT0 + 21] = tau + err + cmd + xi + rho
+        v[_LAW_OUT] = tau + err + cmd + xi + rho
+        mon = self._mon
         if track:
-            pk = self._peak
-            for i in range(6):
-                a = abs(xi[i])
-                if a > pk[i]:
-                    pk[i] = a
-            v[_OUT0 + 21:_OUT0 + 27] = pk
-        v[_OUT0 + 27] = not violated
-        v[_OUT0 + 28] = self._violations
+            mon.track_peaks(xi)
+            v[_PEAKS] = mon.peaks
+        v[_OK] = not violated
+        v[_VIOLATIONS] = mon.violations
+        v[_FIRST_T] = mon.first_exit_time
+        v[_FIRST_CH] = mon.first_exit_channel
 
     def _refresh_outputs(self):
         # outputs read after a set: the law on the new inputs at the current time, no bookkeeping
-        self._write(self._evaluate(self._t), track=False)
+        out = self._evaluate(self._t)
+        bad = self._non_finite(out)
+        if bad:
+            self._error(f"outputs not recomputed: {bad}; they keep the values of the last communication point")
+            return
+        self._write(out, track=False)
 
     def _init_outputs(self):
         try:
             P = PpcParams(**self.params(_PARAM_NAMES))
             if not P.problems():
                 self._law = PpcLaw(P)
-                self._peak = [0.0] * 6
-                self._write(self._evaluate(self._t))
+                self._mon = FunnelMonitor()
+                out = self._evaluate(self._t)
+                if self._non_finite(out) is None:
+                    self._write(out)
         except Exception:
             pass  # provisional outputs only; exitInitializationMode reports problems
 
     def _init_model(self):
         P = PpcParams(**self.params(_PARAM_NAMES))
         v = self._v
-        problems = admissibility_problems(P, v[0:3], v[3:12], (v[12], v[13], v[14]), v[15:18])
+        problems = admissibility_problems(P, v[_POSE], v[_ROT], v[_UQR], v[_REF])
         if problems:
             return problems
-        self._law = PpcLaw(P)
-        self._strict = bool(v[self.vr("strict")])
-        self._violations = 0
-        self._in_episode = False
-        self._peak = [0.0] * 6
-        self._write(self._evaluate(self._t))
+        law = PpcLaw(P)
+        self._law = law
+        out = self._evaluate(self._t)
+        bad = self._non_finite(out)
+        if bad:
+            return [bad]
+        self._strict = bool(v[_STRICT])
+        self._mon = FunnelMonitor()
+        self._write(out)
         return []
 
     def _step_model(self, t, h):
         out = self._evaluate(t)
-        violated = out[5]
+        tau, err, cmd, xi, rho, violated = out
+        s = sum(tau) + sum(err) + sum(cmd) + sum(xi) + sum(rho)
+        if not (s - s == 0.0):
+            self._error(self._non_finite(out))
+            return False
         if violated:
-            xi = out[3]
+            mon = self._mon
             detail = ", ".join(f"|xi_{c}| = {abs(xi[CHANNELS.index(c)]):.4g}" for c in violated)
             if self._strict:
                 self._error(f"funnel exit at t = {t!r} s: {detail} >= 1 (strict = true); "
                             f"widen the performance functions, lower the step size or set strict = false")
                 return False
-            if not self._in_episode:
-                self._violations += 1
-                self._in_episode = True
-                self.log(f"{self.modelName} '{self.instance_name}': funnel exit #{self._violations} at "
+            if mon.update(t, xi, violated) > 0:
+                self.log(f"{self.modelName} '{self.instance_name}': funnel exit #{mon.violations} at "
                          f"t = {t!r} s: {detail} >= 1; xi saturated at +-(1 - 1e-3) until it re-enters",
                          Fmi2Status.warning)
-        elif self._in_episode:
-            self._in_episode = False
+            self._write(out, track=False)
+            self._v[_PEAKS] = mon.peaks
+            return True
+        if self._mon.update(t, xi, violated) < 0:
             self.log(f"{self.modelName} '{self.instance_name}': back inside the funnel at t = {t!r} s",
                      Fmi2Status.ok)
-        self._write(out)
+        self._write(out, track=False)
+        self._v[_PEAKS] = self._mon.peaks
         return True
 
     def _hidden_state(self):
-        return {"violations": self._violations, "episode": self._in_episode, "strict": self._strict,
-                "peak": list(self._peak),
+        return {"monitor": self._mon.get_state(), "strict": self._strict,
                 "params": None if self._law is None else self.params(_PARAM_NAMES)}
 
     def _restore_hidden(self, s):
-        self._violations = s["violations"]
-        self._in_episode = s["episode"]
+        mon = FunnelMonitor()
+        mon.set_state(s["monitor"])
+        self._mon = mon
         self._strict = s["strict"]
-        self._peak = list(s["peak"])
         self._law = None if s["params"] is None else PpcLaw(PpcParams(**s["params"]))

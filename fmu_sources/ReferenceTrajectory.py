@@ -7,18 +7,18 @@ Outputs after ``doStep(t, h)`` are the values at t + h (absolute time).
 """
 
 from auvppc.trajectory import Trajectory, TrajectoryParams
-from auvppc_fmi import V
+from auvppc_fmi import V, span, value_references
 from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 _D = TrajectoryParams()
 
 VARIABLES = (
     *(V(f"ref.{c}", "Real", "output", "m", f"desired position {c}_d, inertial") for c in "xyz"),
-    V("shape", "Integer", "parameter", None, "0 = helix, 1 = straight line", _D.shape),
+    V("shape", "Integer", "parameter", None, "0 = helix, 1 = straight line", _D.shape, min=0, max=1),
     V("center_x", "Real", "parameter", "m", "helix centre (line start), x", _D.center_x),
     V("center_y", "Real", "parameter", "m", "helix centre (line start), y", _D.center_y),
     V("center_z", "Real", "parameter", "m", "helix centre (line start), z", _D.center_z),
-    V("radius", "Real", "parameter", "m", "helix radius (paper: 50, >= 0)", _D.radius),
+    V("radius", "Real", "parameter", "m", "helix radius (paper: 50, >= 0)", _D.radius, min=0.0),
     V("omega", "Real", "parameter", "rad/s", "helix angular rate (paper: 0.02 pi)", _D.omega),
     V("phase", "Real", "parameter", "rad", "helix phase at t = 0", _D.phase),
     V("axial_speed", "Real", "parameter", "m/s", "speed along the axis (paper: 0.15 pi)", _D.axial_speed),
@@ -31,6 +31,9 @@ VARIABLES = (
 )
 
 _PARAM_NAMES = tuple(TrajectoryParams.__dataclass_fields__)
+# Named value references (the Reference-FMUs' config.h), derived from the table above.
+VR = value_references(VARIABLES)
+_REF = span(VARIABLES, ["ref.x", "ref.y", "ref.z"])
 
 
 class ReferenceTrajectory(Fmi2Slave):
@@ -51,7 +54,7 @@ class ReferenceTrajectory(Fmi2Slave):
         P = self._params()
         if not P.problems():
             self._traj = Trajectory(P)
-            self._v[0:3] = self._traj(self._t)
+            self._v[_REF] = self._traj(self._t)
 
     def _init_model(self):
         P = self._params()
@@ -59,11 +62,16 @@ class ReferenceTrajectory(Fmi2Slave):
         if problems:
             return problems
         self._traj = Trajectory(P)
-        self._v[0:3] = self._traj(self._t)
+        self._v[_REF] = self._traj(self._t)
         return []
 
     def _step_model(self, t, h):
-        self._v[0:3] = self._traj(t + h)
+        p = self._traj(t + h)
+        s = p[0] + p[1] + p[2]
+        if not (s - s == 0.0):
+            self._error(f"p_d({t + h!r}) = {p!r} is not finite; use physical trajectory parameters")
+            return False
+        self._v[_REF] = p
         return True
 
     def _restore_hidden(self, s):

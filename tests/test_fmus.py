@@ -69,6 +69,8 @@ CONTRACT: dict[str, dict[str, tuple[str, str, str | None]]] = {
         # added in b8245de (running peak |xi|, for campaigns that do not record every step)
         **{f"xi_peak.{c}": ("output", "Real", "1") for c in "dotuqr"},
         "funnel.ok": ("output", "Boolean", None), "funnel.violations": ("output", "Integer", None),
+        # added for issue 9 (the first exit as data, so that no study reads log text)
+        "funnel.first_exit_time": ("output", "Real", "s"), "funnel.first_exit_channel": ("output", "Integer", None),
         **{f"k_{c}": ("parameter", "Real", _K_UNIT[c]) for c in "dotuqr"},
         **{f"rho_{c}_0": ("parameter", "Real", _RHO_UNIT[c]) for c in "dotuqr"},
         **{f"rho_{c}_inf": ("parameter", "Real", _RHO_UNIT[c]) for c in "dotuqr"},
@@ -401,7 +403,9 @@ INIT_FAILURES = {
                                          ["condition c of the dynamic controller", "rho_r_0 must exceed",
                                           "= 2.589 rad/s", "(it is 2)"]),
         "gain 0": ({"k_q": 0.0}, PAPER_START, ["k_q = 0.0 must be > 0"]),
-        "e_d = 0 (default inputs)": ({}, {}, ["Assumption 1a fails: e_d(0) = 0 m must exceed rho_low = 0.05 m"]),
+        "e_d = 0 (all inputs at the origin, R = I)": (
+            {}, controller_inputs(p=(0.0, 0.0, 0.0), R=(1, 0, 0, 0, 1, 0, 0, 0, 1), ref=(0.0, 0.0, 0.0)),
+            ["Assumption 1a fails: e_d(0) = 0 m must exceed rho_low = 0.05 m"]),
     },
     "OceanDisturbance": {
         "amp_min > amp_max": ({"amp_min": 2.0, "amp_max": 1.0}, {}, ["amp_min = 2.0 must be <= amp_max = 1.0"]),
@@ -418,14 +422,19 @@ _INIT_CHILD = """
 m = Model(ARGS["fmu"], ARGS["unzip"])
 i = Instance(m)
 RESULT["status"] = i.init(ARGS["params"], ARGS["inputs"])
+RESULT["init_errors"] = list(i.errors)
+RESULT["step"] = i.step(0.0, 0.001)
 RESULT["name"] = i.name
 RESULT["errors"] = i.errors
+RESULT["terminate"] = i.call("terminate")
+i.free()
+RESULT["freed"] = True
 """
 
 
 @pytest.fixture(scope="module")
 def init_failures(models):
-    """Each case in its own child process (a fatal poisons the process, see fmi_harness)."""
+    """Each case in its own child process (a crash would be a failed test, not a dead pytest)."""
     from fmi_harness import run_children
 
     jobs = {(m, c): (_INIT_CHILD, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir),
@@ -438,14 +447,19 @@ def init_failures(models):
 def test_inadmissible_parameters_fail_initialization_with_a_message(init_failures, model, case):
     _, _, fragments = INIT_FAILURES[model][case]
     child = init_failures[(model, case)]
-    assert child.result is not None, child.describe()          # no crash
-    assert child.result["status"] == FATAL
-    errors = child.result["errors"]      # ours (fmi2Error), then pythonfmu's own fatal line
-    assert len(errors) == 2 and errors[1].startswith("Fatal py exception encountered: [exitInitializationMode]")
-    msg = errors[0]
-    assert msg.startswith(f"{model} '{child.result['name']}': cannot initialize: ")
+    assert child.result is not None, child.describe()          # no crash, through terminate and free
+    r = child.result
+    # pythonfmu 0.7.0 can return only OK here: the failure is the fmi2Error message logged during
+    # exitInitializationMode, and the error state it leaves (template policy)
+    assert r["status"] == OK and len(r["init_errors"]) == 1
+    msg = r["init_errors"][0]
+    assert msg.startswith(f"{model} '{r['name']}': cannot initialize: ")
     missing = [f for f in fragments if f not in msg]
     assert not missing, f"{msg!r} lacks {missing}"
+    assert r["step"] == DISCARD                                # sticky: the next doStep is refused ...
+    assert r["errors"][1].startswith(f"{model} '{r['name']}': fmi2DoStep refused: the instance is in the "
+                                     f"error state since: cannot initialize: ")   # ... with the message
+    assert r["terminate"] == OK and r["freed"] and len(r["errors"]) == 2
 
 
 @pytest.mark.parametrize("h", [0.0, -0.01, float("nan")], ids=["zero", "negative", "nan"])
@@ -503,6 +517,8 @@ def test_funnel_exit_saturates_counts_episodes_and_logs_each_once(models):
             else:
                 assert ok and abs(xi_r) < 1e-3
         assert seen == [(True, 0), (False, 1), (False, 1), (True, 1), (True, 1), (False, 2), (True, 2)]
+        # the first exit as data: the communication point t = 0.01 s, channel 6 = r
+        assert i.get(["funnel.first_exit_time", "funnel.first_exit_channel"]) == [0.01, 6]
         assert len(i.warnings) == 2
         assert "funnel exit #1 at t = 0.01 s: |xi_r| = " in i.warnings[0]
         assert "funnel exit #2 at t = 0.05 s" in i.warnings[1]
@@ -526,3 +542,56 @@ def test_controller_outputs_read_after_a_non_finite_input_stay_finite(models, ba
         assert i.get(m.outputs) == before
         assert any("outputs not recomputed: input pose.x" in e for e in i.errors), i.errors
         assert i.step(0.0, 0.01) == DISCARD
+
+
+# =========================================================================== standalone in other hosts
+
+_STANDALONE = """
+import math
+m = Model(ARGS["fmu"], ARGS["unzip"])
+de = m.md.defaultExperiment
+t0, t1, h = float(de.startTime), float(de.stopTime), float(de.stepSize)
+if ARGS["engine"] == "fmpy":
+    from fmpy import simulate_fmu
+    MESSAGES.clear()
+    r = simulate_fmu(str(m.unzip_dir), start_time=t0, stop_time=t1, output_interval=h,
+                     output=[v for v in m.outputs if m.vars[v].type == "Real"], logger=None)
+    RESULT["rows"] = len(r)
+    RESULT["t_end"] = float(r["time"][-1])
+    RESULT["finite"] = bool(all(math.isfinite(float(x)) for name in r.dtype.names for x in r[name][-5:]))
+else:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    ex = CosimExecution.from_step_size(step_size=int(round(h * 1e9)))
+    ex.add_local_slave(local_slave=CosimLocalSlave(fmu_path=str(m.fmu), instance_name="alone"))
+    RESULT["ok"] = bool(ex.simulate_until(target_time=int(round(t1 * 1e9))))
+    RESULT["t_end"] = ex.status().current_time / 1e9
+    del ex
+"""
+
+
+@pytest.fixture(scope="module")
+def standalone(models):
+    from fmi_harness import run_children
+
+    jobs = {(m, e): (_STANDALONE, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir), "engine": e})
+            for m in MODELS for e in ("fmpy", "libcosim")}
+    return run_children(jobs, timeout=300)
+
+
+@pytest.mark.parametrize("engine", ["fmpy", "libcosim"])
+@pytest.mark.parametrize("model", MODELS)
+def test_each_fmu_runs_its_default_experiment_alone_with_only_start_values(standalone, model, engine):
+    """Issue 8: ``fmpy.simulate_fmu`` and libcosim (the FMU alone) over the
+    DefaultExperiment (200 s at 1 ms), nothing set: no error, no crash.  (The
+    compiled C host runs the same in tests/chost/.)"""
+    if engine == "libcosim":
+        pytest.importorskip("libcosimpy")
+    child = standalone[(model, engine)]
+    assert child.result is not None, child.describe()
+    r = child.result
+    assert r["t_end"] == pytest.approx(200.0, abs=1e-9)
+    if engine == "fmpy":
+        assert r["rows"] == 200001 and r["finite"]
+    else:
+        assert r["ok"]

@@ -156,7 +156,8 @@ def test_non_strict_controller_counts_the_exit_and_keeps_running(fmu_dir):
     assert d["controller.funnel.violations"][-1] >= 1
     assert not d["controller.funnel.ok"].all()
     assert np.all(np.isfinite(d["controller.tau.N"]))
-    assert any("funnel exit #1" in m.message for m in res.messages.get("controller", []))
+    # the FMUs escape '#' as '##' in log messages (an FMI Library host reads '#r12#' as a value reference)
+    assert any("funnel exit #1" in m.message.replace("##", "#") for m in res.messages.get("controller", []))
 
 
 def test_paper_literal_values_are_rejected_with_the_condition(fmu_dir):

@@ -25,9 +25,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from .checks import field_type_problems
-from .funnel import XI_SAT, PerformanceFunction
-
-CHANNELS = ("d", "o", "t", "u", "q", "r")
+from .funnel import CHANNELS, XI_SAT, FunnelMonitor, PerformanceFunction  # noqa: F401 (re-exported)
 
 
 @dataclass(frozen=True)

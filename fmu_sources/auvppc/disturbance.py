@@ -42,6 +42,11 @@ from .checks import field_type_problems
 
 WAVE_DOFS = ("X", "Y", "Z", "K", "M", "N")
 GM_SEED_OFFSET = 7919
+#: Most sinusoids per DOF (our choice): :func:`waves` costs 6 n_sines sines per call, about
+#: 60 us per step at this bound (n_sines = 10**6 would take seconds per step).
+N_SINES_MAX = 100
+#: Seeds are FMI Integers >= 0 (our choice: one seed, one draw, whatever the host).
+SEED_MIN, SEED_MAX = 0, 2 ** 31 - 1
 
 
 @dataclass(frozen=True)
@@ -73,6 +78,11 @@ class DisturbanceParams:
             return out
         if self.n_sines < 0:
             out.append(f"n_sines = {self.n_sines} must be >= 0")
+        elif self.n_sines > N_SINES_MAX:
+            out.append(f"n_sines = {self.n_sines} must be <= {N_SINES_MAX} (the cost grows as 6 n_sines sines "
+                       f"per step)")
+        if not SEED_MIN <= self.seed <= SEED_MAX:
+            out.append(f"seed = {self.seed} must be in [{SEED_MIN}, {SEED_MAX}] (a non-negative FMI Integer)")
         if not self.amp_min <= self.amp_max:
             out.append(f"amp_min = {self.amp_min!r} must be <= amp_max = {self.amp_max!r}")
         if not self.freq_min <= self.freq_max:

@@ -77,7 +77,10 @@ def _decode(b) -> str:
 
 
 def _log(env, instance_name, status, category, message):  # called from C: keep it trivial
-    MESSAGES[_decode(instance_name)].append((int(status), _decode(category), _decode(message)))
+    # fmpy's printf proxy has already turned "%%" into "%"; "##" is the FMI Library's escape of "#"
+    # (the FMUs escape both), so undo it as an FMI Library host would
+    MESSAGES[_decode(instance_name)].append((int(status), _decode(category),
+                                             _decode(message).replace("##", "#")))
 
 
 _LOGGER = fmi2CallbackLoggerTYPE(_log)               # module-level: never collected

@@ -4,9 +4,12 @@ with spaces and non-ASCII characters.
 
 Status policy (fmu_sources/auvppc_fmi/__init__.py): a non-finite input is
 found at ``doStep``, which returns ``fmi2Discard`` with an error naming the
-input; a bad parameter is found at ``exitInitializationMode``, which pythonfmu
-reports as ``fmi2Fatal`` with the message logged first.  Fatal cases run in
-child processes (a fatal poisons the process, see fmi_harness).
+input; a bad parameter is found at ``exitInitializationMode``, which logs the
+message as ``fmi2Error`` during that call, returns ``fmi2OK`` (all pythonfmu
+0.7.0 can return there without crashing the host) and leaves the instance in
+the error state: the next ``doStep`` is ``fmi2Discard`` with the message, and
+terminate and free work.  These cases run in child processes (a crash would
+be a failed test, not a dead pytest).
 
 Paths: pythonfmu 0.7.0 turns the resource URI into a path by replacing only
 ``%20``; fmpy passes ``Path.as_uri()``, which percent-encodes non-ASCII
@@ -21,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmi_harness import (DISCARD, FATAL, MODELS, OK, SCENARIOS, PAPER_INPUTS, Instance, grid, run_children,
+from fmi_harness import (DISCARD, MODELS, OK, SCENARIOS, PAPER_INPUTS, Instance, grid, run_children,
                          scenario_run)
 
 NAN, INF = float("nan"), float("inf")
@@ -78,7 +81,12 @@ _PARAM_CHILD = """
 m = Model(ARGS["fmu"], ARGS["unzip"])
 i = Instance(m)
 inputs = PAPER_INPUTS if ARGS["inputs"] == "paper" else ARGS["inputs"]
-RESULT.update(status=i.init(ARGS["params"], inputs), errors=i.errors, name=i.name)
+RESULT.update(status=i.init(ARGS["params"], inputs), name=i.name)
+RESULT["step"] = i.step(0.0, 0.001)
+RESULT["errors"] = i.errors
+RESULT["terminate"] = i.call("terminate")
+i.free()
+RESULT["freed"] = True
 """
 
 
@@ -100,9 +108,12 @@ def test_out_of_range_parameter_fails_initialization_with_its_message(parameter_
     child = parameter_children[(name, k)]
     assert child.result is not None, child.describe()
     r = child.result
-    assert r["status"] == FATAL
+    assert r["status"] == OK and r["step"] == DISCARD and r["terminate"] == OK and r["freed"]
+    assert len(r["errors"]) == 2
     assert r["errors"][0].startswith(f"{name} '{r['name']}': cannot initialize: ")
     assert PARAMETERS[name][k][2] in r["errors"][0], r["errors"][0]
+    assert r["errors"][1].startswith(f"{name} '{r['name']}': fmi2DoStep refused: the instance is in the error "
+                                     f"state since: cannot initialize: ")
 
 
 # =========================================================================== paths

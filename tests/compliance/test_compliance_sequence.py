@@ -2,13 +2,15 @@
 
 - instantiate, setup, init, steps, terminate, free repeated 100 times in one
   process (a child) with bounded memory growth, and no growth per step;
-- calls out of order give an error status and no crash.  Every case runs in
-  its own child process: a crash is a failed test, not a dead pytest; and a
-  fatal status poisons the process (see fmi_harness).  Per the template's
-  status policy, a wrong ``doStep`` is ``fmi2Discard`` with a logged error and
-  the instance stays usable; other calls out of order raise in the slave,
-  which pythonfmu 0.7.0 can only report as ``fmi2Fatal`` (the message is in
-  its fatal log line).
+- calls out of order give the documented status, the message, and no crash,
+  through ``fmi2Terminate`` and ``fmi2FreeInstance``.  Every case runs in its
+  own child process: a crash is a failed test, not a dead pytest.  Per the
+  template's status policy, a wrong ``doStep`` is ``fmi2Discard`` with a logged
+  error and the instance stays usable; any other call out of order returns
+  ``fmi2OK`` (pythonfmu 0.7.0 can return nothing else there without crashing
+  the host) with an ``fmi2Error`` message logged during that call, and leaves
+  the instance in the error state: the next ``doStep`` is ``fmi2Discard`` with
+  the stored message, until ``fmi2Reset``.
 
 Memory bounds (stated; the measured values are printed with ``-s``):
 
@@ -25,7 +27,7 @@ from __future__ import annotations
 
 import pytest
 
-from fmi_harness import DISCARD, FATAL, MODELS, OK, run_children
+from fmi_harness import DISCARD, MODELS, OK, run_children
 
 CYCLE_BOUND_MB = 8.0
 STEP_BOUND_MB = 0.5
@@ -148,22 +150,39 @@ CASES = {
         [OK, OK, OK, OK, DISCARD, OK, DISCARD], ["step [0.03, 0.06] goes past stopTime = 0.05 set in fmi2SetupExperiment"]),
     "enterInitializationMode twice": (
         "rec(i.setup()); rec(i.call('enterInitializationMode')); rec(i.call('enterInitializationMode'))",
-        [OK, OK, FATAL], ["fmi2EnterInitializationMode is allowed only once, after instantiation "
+        [OK, OK, OK], ["fmi2EnterInitializationMode is allowed only once, after instantiation "
                           "(now in initialization mode)"]),
     "exitInitializationMode before enter": (
         "rec(i.setup()); rec(i.call('exitInitializationMode'))",
-        [OK, FATAL], ["fmi2ExitInitializationMode is allowed only in initialization mode (now in instantiated)"]),
+        [OK, OK], ["fmi2ExitInitializationMode is allowed only in initialization mode (now in instantiated)"]),
     "setupExperiment after initialization": (
         "rec(sc.start(i)); rec(i.setup())",
-        [OK, FATAL], ["fmi2SetupExperiment is allowed only after instantiation (now in step mode)",
+        [OK, OK], ["fmi2SetupExperiment is allowed only after instantiation (now in step mode)",
                       "call fmi2Reset first"]),
     "terminate before initialization": (
         "rec(i.call('terminate'))",
-        [FATAL], ["fmi2Terminate is allowed only after initialization (now in instantiated)"]),
+        [OK], ["fmi2Terminate is allowed only after initialization, once (now in instantiated)"]),
     "set an output": (
         "rec(sc.start(i)); rec(i.set({m.outputs[0]: 1.0}))",
-        [OK, FATAL], ["cannot set [", "in step mode: only inputs can be set after initialization"]),
+        [OK, OK], ["cannot set [", "in step mode: only inputs can be set after initialization"]),
 }
+
+CASES.update({
+    "terminate twice": (
+        "rec(sc.start(i)); rec(i.call('terminate')); rec(i.call('terminate'))",
+        [OK, OK, OK], ["fmi2Terminate is allowed only after initialization, once (now in terminated)"]),
+    "unknown value reference (get)": (
+        "rec(sc.start(i)); RESULT['got'] = i.fmu.getReal([10**6, 0]); rec(OK)",
+        [OK, OK], ["fmi2GetReal: value references [1000000] are not Real variables"]),
+    "unknown value reference (set)": (
+        "rec(sc.start(i)); rec(i.call('setReal', [10**6], [1.0]))",
+        [OK, OK], ["fmi2SetReal: value references [1000000] are not Real variables"]),
+})
+
+#: cases that leave the instance in the error state (sticky until fmi2Reset)
+STICKY = {"enterInitializationMode twice", "exitInitializationMode before enter",
+          "setupExperiment after initialization", "terminate before initialization", "set an output",
+          "terminate twice", "unknown value reference (get)", "unknown value reference (set)"}
 
 #: getReal after setReal without doStep: model-specific by design.
 GET_AFTER_SET = {
@@ -186,19 +205,21 @@ GET_AFTER_SET = {
     # no inputs: the only variables one could set in step mode are fixed parameters -> refused
     "OceanDisturbance": (
         "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set({'current_y': -1.0}))",
-        [OK, OK, FATAL], ["cannot set ['current_y'] as Real in step mode",
+        [OK, OK, OK], ["cannot set ['current_y'] as Real in step mode",
                           "only inputs can be set after initialization; parameters are fixed"]),
     "ReferenceTrajectory": (
         "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set({'radius': 10.0}))",
-        [OK, OK, FATAL], ["cannot set ['radius'] as Real in step mode",
+        [OK, OK, OK], ["cannot set ['radius'] as Real in step mode",
                           "only inputs can be set after initialization; parameters are fixed"]),
 }
 
 _EPILOGUE = """
+RESULT["next_step"] = i.step(123.0, 0.01)    # in the error state: Discard with the stored message
 RESULT["errors"] = i.errors
 RESULT["name"] = i.name
-if not i.fatal:
-    i.terminate_and_free()
+RESULT["terminate"] = i.call("terminate")    # as hosts do, also after an error
+i.free()
+RESULT["freed"] = True
 """
 
 
@@ -229,17 +250,22 @@ def test_call_out_of_order_gives_an_error_status_and_no_crash(out_of_order, mode
     assert child.result is not None, child.describe()
     r = child.result
     assert r["s"] == statuses
+    assert r["terminate"] == OK and r["freed"]
+    errors = r["errors"][:-1]                   # the last one is the probe doStep's
     if fragments:
-        # a Discard is logged by the template as "<model> '<instance>': ..."; a raised error comes
-        # back in pythonfmu's fatal line, "Fatal py exception encountered: [call] ...Error('<model>...')"
-        hits = [e for e in r["errors"] if all(f in e for f in fragments)]
+        # every failure is logged by the template as "<model> '<instance>': ..." during the call
+        hits = [e for e in errors if all(f in e for f in fragments)]
         assert hits, f"no error has all of {fragments}: {r['errors']}"
-        assert f"{model.name}" in hits[0]
-        if FATAL in statuses:
-            assert hits[0].startswith("Fatal py exception encountered: [")
-        else:
-            assert hits[0].startswith(f"{model.name} '{r['name']}': ")
+        assert hits[0].startswith(f"{model.name} '{r['name']}': ")
     else:
-        assert r["errors"] == []
+        assert errors == []
+    probe = r["errors"][-1]
+    assert r["next_step"] == DISCARD
+    if case in STICKY or (case.startswith("getReal after") and model.name in ("OceanDisturbance",
+                                                                               "ReferenceTrajectory")):
+        assert probe.startswith(f"{model.name} '{r['name']}': fmi2DoStep refused: the instance is in the "
+                                f"error state since: ") and all(f in probe for f in fragments), probe
+    else:
+        assert "error state" not in probe, probe
     if case == "getReal after setReal without doStep" and model.name in ("AuvPlant", "PpcController"):
         assert r["unchanged"] and r["moved"]
