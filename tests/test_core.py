@@ -543,3 +543,33 @@ def test_line_mode():
     assert TrajectoryParams(shape=2).problems() == ["shape = 2 must be 0 (helix) or 1 (line)"]
     assert TrajectoryParams(shape=HELIX, start_x=0.0, start_y=3.0).problems()[0].startswith(
         "start_x, start_y, start_z must not be parallel to the axis")
+
+
+def test_funnel_monitor_against_an_independent_count():
+    """Episodes, peaks and first exit of FunnelMonitor against a numpy
+    formulation of the same definitions on a random xi history."""
+    from auvppc.control import CHANNELS
+    from auvppc.funnel import NO_EXIT_CHANNEL, NO_EXIT_TIME, FunnelMonitor
+
+    rng = np.random.default_rng(7)
+    xi = rng.uniform(-1.3, 1.3, (400, 6)) * (rng.uniform(size=(400, 1)) < 0.2)   # mostly inside
+    t = 0.01 * np.arange(400)
+    mon = FunnelMonitor()
+    assert (mon.first_exit_time, mon.first_exit_channel) == (NO_EXIT_TIME, NO_EXIT_CHANNEL) == (-1.0, 0)
+    events = []
+    for k in range(400):
+        violated = tuple(c for c, x in zip(CHANNELS, xi[k]) if not -1.0 < x < 1.0)
+        events.append(mon.update(float(t[k]), list(xi[k]), violated))
+    out = (np.abs(xi) >= 1.0).any(axis=1)
+    starts = out & ~np.concatenate(([False], out[:-1]))
+    ends = ~out & np.concatenate(([False], out[:-1]))
+    assert mon.violations == int(starts.sum()) > 1
+    assert [k for k, e in enumerate(events) if e == 1] == list(np.flatnonzero(starts))
+    assert [k for k, e in enumerate(events) if e == -1] == list(np.flatnonzero(ends))
+    first = int(np.flatnonzero(out)[0])
+    assert mon.first_exit_time == t[first]
+    assert mon.first_exit_channel == int(np.flatnonzero(np.abs(xi[first]) >= 1.0)[0]) + 1
+    assert mon.peaks == list(np.abs(xi).max(axis=0))
+    copy = FunnelMonitor()
+    copy.set_state(mon.get_state())
+    assert copy.get_state() == mon.get_state()
