@@ -32,7 +32,8 @@ def _sources() -> Path:
 
 
 SOURCES = _sources()
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 PACKAGES = ("auvppc", "auvppc_fmi")
 STAMP = "resources/auvppc_build.json"
 #: pythonfmu capability flags: FMU state get/set and serialization are

@@ -18,12 +18,10 @@ over the step; unit quaternion inside.
 from auvppc import remus100 as core
 from auvppc import so3
 from auvppc.remus100 import REMUS100, Remus100Params
-from auvppc_fmi import UNITS, V
+from auvppc_fmi import V
 from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 # Units the shared template does not list yet (FMI 2.0 spec example for rpm).
-UNITS.setdefault("rpm", {"rad": 1, "s": -1, "factor": 0.10471975511965977})
-UNITS.setdefault("s/m", {"s": 1, "m": -1})
 
 _AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # yaw +90 deg, as AuvPlant

@@ -20,11 +20,10 @@ import dataclasses
 
 from auvppc.allocation import Allocator, AllocatorParams
 from auvppc.remus100 import REMUS100
-from auvppc_fmi import UNITS, V
+from auvppc_fmi import V
 from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 # A unit the shared template does not list yet (FMI 2.0 spec example for rpm).
-UNITS.setdefault("rpm", {"rad": 1, "s": -1, "factor": 0.10471975511965977})
 
 VARIABLES = (
     V("tau.X", "Real", "input", "N", "demanded force along the surge axis n", 0.0),

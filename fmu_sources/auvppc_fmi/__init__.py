@@ -111,6 +111,8 @@ UNITS: dict[str, dict[str, int]] = {
     "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
     "s": {"s": 1},
     "1/s": {"s": -1},
+    "rpm": {"rad": 1, "s": -1, "factor": 0.10471975511965977},  # 2 pi / 60 rad/s
+    "s/m": {"s": 1, "m": -1},
 }
 
 #: The range of the FMI 2.0 Integer type (``fmi2Integer`` is a C ``int``, 32 bits).

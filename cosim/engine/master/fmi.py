@@ -175,8 +175,11 @@ def _on_log(env, instance, status, category, message) -> None:
             printLogMessage(env, instance or b"", status, category or b"", message or b"")
             return
         name = instance.decode("utf-8", "replace") if instance else "?"
-        sink.add(name, LogMessage(int(status), (category or b"").decode("utf-8", "replace"),
-                                  (message or b"").decode("utf-8", "replace")))
+        text = (message or b"").decode("utf-8", "replace")
+        # FMUs escape '%' (printf) and '#' (FMI value-reference syntax) for C hosts;
+        # messages reach this callback unformatted, so undo both escapes.
+        text = text.replace("%%", "%").replace("##", "#")
+        sink.add(name, LogMessage(int(status), (category or b"").decode("utf-8", "replace"), text))
     except Exception:  # never raise into C
         pass
 
