@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from pythonfmu.enums import Fmi2Status
 
 from auvppc import remus100 as core
 from auvppc.allocation import Allocator, AllocatorParams
@@ -159,8 +160,9 @@ def test_plant_slave_rejects_impossible_parameters_with_named_messages():
     s.setup_experiment(0.0)
     s.enter_initialization_mode()
     s.set_real([s.vr("m"), s.vr("n0"), s.vr("R0_11")], [-1.0, 3000.0, 2.0])
-    with pytest.raises(ValueError) as e:
-        s.exit_initialization_mode()
-    msg = str(e.value)
+    s.exit_initialization_mode()          # never raises (the template's status policy): logs the error
+    msg = s.log_queue[-1].msg
+    assert s.log_queue[-1].status == Fmi2Status.error
+    assert s.do_step(0.0, 0.01) is False  # and the next doStep is refused
     assert "m = -1.0 kg must be > 0" in msg
     assert "R0 (R0_11..R0_33) is not orthonormal" in msg

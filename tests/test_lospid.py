@@ -452,12 +452,13 @@ def test_the_slave_class_computes_the_core_law_and_its_state_round_trips():
 
 def test_the_slave_refuses_bad_parameters_and_inputs_with_messages():
     s, vr = _slave(wn_r=-1.0)
-    with pytest.raises(ValueError, match=r"LosPidController 'los': cannot initialize: wn_r = -1.0 must be > 0"):
-        s.exit_initialization_mode()
+    s.exit_initialization_mode()          # never raises (the template's status policy): logs the error
+    assert "LosPidController 'los': cannot initialize: wn_r = -1.0 must be > 0" in s.log_queue[-1].msg
+    assert s.do_step(0.0, 0.01) is False  # and the next doStep is refused
     s, vr = _slave()
     s.set_real([vr["pose.R11"]], [2.0])
-    with pytest.raises(ValueError, match="is not orthonormal"):
-        s.exit_initialization_mode()
+    s.exit_initialization_mode()
+    assert "is not orthonormal" in s.log_queue[-1].msg
     s, vr = _slave()
     s.exit_initialization_mode()                      # the default inputs are admissible (unlike PPC's)
     assert s.do_step(0.0, 0.01)
