@@ -6,6 +6,13 @@ with :func:`fmpy.validation.validate_fmu`.  A rebuild is skipped when the
 FMU already carries the SHA-256 of its sources (content, not timestamps),
 the pythonfmu version and the build options in
 ``resources/auvppc_build.json``.
+
+Beside each FMU the build writes its typed ports,
+``<modelIdentifier>_OspModelDescription.xml`` (OSP-IS, OspModelDescription
+1.0.1; :mod:`cosim.engine.ospis`), from the port table
+:data:`auvppc_fmi.ports.PORTS`, with each member's unit taken from the built
+FMU's model description.  It is rewritten whenever its content would change,
+even when the FMU itself is up to date.
 """
 
 from __future__ import annotations
@@ -115,6 +122,7 @@ def build_one(model: str, dest: Path | None = None, force: bool = False) -> Buil
     target = dest / f"{model}.fmu"
     digest = source_hash(model)
     if not force and is_up_to_date(model, dest):
+        write_ports(model, target)
         return BuildReport(model, target, False, 0.0)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="auvppc_build_") as tmp:
@@ -131,7 +139,77 @@ def build_one(model: str, dest: Path | None = None, force: bool = False) -> Buil
         if problems:
             raise BuildError(f"{model}.fmu fails fmpy validation:\n  " + "\n  ".join(problems))
         shutil.move(str(out), target)
+    write_ports(model, target)
     return BuildReport(model, target, True, time.perf_counter() - t0)
+
+
+def osp_model_description(model: str, fmu: Path):
+    """The OSP model description of a built FMU, from the port table.
+
+    Each member's unit is the FMU variable's unit; ``UnitDefinitions`` holds
+    the SI definition of every unit used, as the FMU's own ``UnitDefinitions``
+    give it (written by the template from :data:`auvppc_fmi.UNITS`).
+
+    Raises
+    ------
+    BuildError
+        If a port names a variable the FMU does not have, mixes inputs and
+        outputs, or breaks the OSP-IS rules (:func:`cosim.engine.ospis.to_xml`).
+    """
+    from auvppc_fmi.ports import Member, ports_of
+
+    from .engine import ospis
+    from .engine.system import model_description
+
+    md = model_description(fmu)
+    variables = {v.name: v for v in md.modelVariables}
+    units: dict[str, tuple | None] = {}
+
+    def group(port) -> "ospis.VariableGroup":
+        vs, gs = [], []
+        for m in port.members:
+            if isinstance(m, Member):
+                v = variables.get(m.ref)
+                if v is None:
+                    raise BuildError(f"{model}: port {port.name!r} names {m.ref!r}, which is no variable of "
+                                     f"{fmu.name}; fix PORTS[{model!r}] in auvppc_fmi/ports.py")
+                if v.unit:
+                    units[v.unit] = ospis.unit_signature(md.unitDefinitions, v.unit)
+                vs.append(ospis.GroupVariable(m.ref, v.unit or None, m.axis))
+            else:
+                gs.append(group(m))
+        return ospis.VariableGroup(port.kind, port.name, tuple(vs), tuple(gs))
+
+    groups = tuple(group(p) for p in ports_of(model))
+    problems = [p for g in groups for p in ospis.check_against(g, variables, f"{model}.{g.name}")]
+    if problems:
+        raise BuildError(f"{model}: bad port table (auvppc_fmi/ports.py):\n  " + "\n  ".join(problems))
+    omd = ospis.OspModelDescription(groups, {k: v for k, v in units.items() if v is not None})
+    try:
+        ospis.to_xml(omd)
+    except ospis.OspError as exc:
+        raise BuildError(f"{model}: bad port table (auvppc_fmi/ports.py): {exc}") from None
+    return omd
+
+
+def write_ports(model: str, fmu: Path) -> Path | None:
+    """Write (or refresh) ``<modelIdentifier>_OspModelDescription.xml`` beside ``fmu``.
+
+    Returns the file, or None if the model has no ports.
+    """
+    from auvppc_fmi.ports import ports_of
+
+    from .engine import ospis
+
+    if not ports_of(model):
+        return None
+    data = ospis.to_xml(osp_model_description(model, fmu))
+    path = fmu.parent / ospis.sidecar_name(model)
+    if not path.is_file() or path.read_bytes() != data:
+        tmp = path.with_name(path.name + ".part")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+    return path
 
 
 def build_all(dest: Path | None = None, force: bool = False, models=MODELS) -> list[BuildReport]:

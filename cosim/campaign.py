@@ -1001,6 +1001,9 @@ def _fmu_snapshot(system, dest: Path) -> dict[str, str]:
         src = system.resolve_fmu(c)
         if not (dest / src.name).exists():
             shutil.copy2(src, dest / src.name)
+        ports = src.with_name(f"{src.stem}_OspModelDescription.xml")   # its typed ports (cosim.engine.ospis)
+        if ports.is_file() and not (dest / ports.name).exists():
+            shutil.copy2(ports, dest / ports.name)
         st = stamp_of(dest / src.name) or {}
         stamps[c.fmu] = st.get("sha256", "unknown")
     return stamps

@@ -24,6 +24,8 @@ from cosim.engine.master import execution_order, initialization_order
 from cosim.engine.system import load_system, resolve
 
 PAPER = Path(__file__).resolve().parent.parent / "cosim" / "scenarios" / "paper.toml"
+#: Unmodified copies of the OSP schemas (open-simulation-platform/osp-validator, MPL 2.0).
+OSP_SCHEMAS = Path(__file__).resolve().parent / "osp"
 
 
 @pytest.fixture(scope="module")
@@ -89,12 +91,16 @@ def ssp(paper, tmp_path_factory):
     return write_ssp(paper, tmp_path_factory.mktemp("ssp"))
 
 
-def test_ssp_archive_holds_the_ssd_and_the_very_fmus(ssp, paper, resolved):
+def test_ssp_archive_holds_the_ssd_the_very_fmus_and_their_ports(ssp, paper, resolved):
     with zipfile.ZipFile(ssp) as z:
         names = set(z.namelist())
-        assert names == {"SystemStructure.ssd"} | {f"resources/{Path(p).name}" for p in resolved.fmus.values()}
+        sidecars = {f"{Path(p).stem}_OspModelDescription.xml": Path(p).parent for p in resolved.fmus.values()}
+        assert names == ({"SystemStructure.ssd"} | {f"resources/{Path(p).name}" for p in resolved.fmus.values()}
+                         | {f"resources/{n}" for n in sidecars})
         for comp, path in resolved.fmus.items():
             assert z.read(f"resources/{Path(path).name}") == Path(path).read_bytes(), comp
+        for n, d in sidecars.items():
+            assert z.read(f"resources/{n}") == (d / n).read_bytes(), n
 
 
 def test_ssd_is_valid_ssp_1_0(ssp):
@@ -193,9 +199,12 @@ def test_osp_says_everything_the_scenario_says(paper, resolved, tmp_path):
     paths = write_osp(paper, tmp_path)
     xml = paths[0]
     assert xml.name == "OspSystemStructure.xml"
-    assert sorted(p.name for p in paths[1:]) == sorted(Path(p).name for p in resolved.fmus.values())
+    fmus = {Path(p).name: Path(p) for p in resolved.fmus.values()}
+    sidecars = {f"{p.stem}_OspModelDescription.xml": p.parent / f"{p.stem}_OspModelDescription.xml"
+                for p in fmus.values()}
+    assert sorted(p.name for p in paths[1:]) == sorted([*fmus, *sidecars])
     for p in paths[1:]:
-        assert p.read_bytes() == next(Path(f) for f in resolved.fmus.values() if Path(f).name == p.name).read_bytes()
+        assert p.read_bytes() == {**fmus, **sidecars}[p.name].read_bytes()
     root = ET.parse(xml).getroot()
     o = lambda tag: f"{{{OSP_NS}}}{tag}"  # noqa: E731
     assert root.tag == o("OspSystemStructure") and root.get("version") == "0.1"
@@ -213,10 +222,66 @@ def test_osp_says_everything_the_scenario_says(paper, resolved, tmp_path):
             found[(name, iv.get("variable"))] = (vtype, _typed(val.get("value"), vtype))
     assert found == {k: ("Integer" if t == "Enumeration" else t, v)
                      for k, (t, v) in _expected_parameters(paper, resolved).items()}
-    got = sorted(tuple(x for v in vc for x in (v.get("simulator"), v.get("name")))
-                 for vc in root.find(o("Connections")))
-    assert got == sorted((rc.src, rc.src_var.name, rc.dst, rc.dst_var.name) for rc in resolved.connections)
+    # connections: group connections expanded as libcosim expands them, plus the scalar ones,
+    # are exactly the resolved scalar connections
+    models = {s.get("name"): Path(s.get("source")).stem for s in sims.values()}
+    got = []
+    for vc in root.find(o("Connections")):
+        (a_sim, a), (b_sim, b) = [(v.get("simulator"), v.get("name")) for v in vc]
+        if vc.tag == o("VariableConnection"):
+            got.append((a_sim, a, b_sim, b))
+        else:
+            assert vc.tag == o("VariableGroupConnection")
+            ma = _libcosim_group_variables(tmp_path / f"{models[a_sim]}_OspModelDescription.xml", a)
+            mb = _libcosim_group_variables(tmp_path / f"{models[b_sim]}_OspModelDescription.xml", b)
+            assert len(ma) == len(mb) > 0
+            got += [(a_sim, x, b_sim, y) for x, y in zip(ma, mb)]
+    assert sorted(got) == sorted((rc.src, rc.src_var.name, rc.dst, rc.dst_var.name) for rc in resolved.connections)
+    assert len(got) == len(set(got)) == 30
     assert exported_experiment(xml) == (0.0, 200.0, 0.001)
+
+
+OSPMD = "{https://open-simulation-platform.com/OspModelDescription/1.0.1}"
+
+
+def _libcosim_group_variables(sidecar: Path, name: str) -> list[str]:
+    """The variables libcosim connects for group ``name`` (its ``connect_variable_groups``):
+    nested groups first, pairwise, then the group's own Variables, by position."""
+    root = ET.parse(sidecar).getroot()
+    (el,) = [g for g in root.iter() if g.get("name") == name and g.tag != OSPMD + "Variable"]
+
+    def rec(g) -> list[str]:
+        nested = [x for x in g if x.tag != OSPMD + "Variable"]
+        own = [x.get("ref") for x in g if x.tag == OSPMD + "Variable"]
+        return [v for x in nested for v in rec(x)] + own
+    return rec(el)
+
+
+def test_osp_export_connects_the_paper_scenario_by_groups(paper, tmp_path):
+    xml = write_osp(paper, tmp_path)[0]
+    root = ET.parse(xml).getroot()
+    o = lambda tag: f"{{{OSP_NS}}}{tag}"  # noqa: E731
+    conns = root.find(o("Connections"))
+    groups = sorted(tuple(f"{v.get('simulator')}.{v.get('name')}" for v in vc)
+                    for vc in conns.iter(o("VariableGroupConnection")))
+    assert groups == sorted([("plant.pose", "controller.pose"), ("plant.nu.actuated", "controller.nu"),
+                             ("reference.ref", "controller.ref"), ("controller.tau", "plant.tau"),
+                             ("disturbance.wave", "plant.wave"), ("disturbance.current", "plant.current")])
+    assert not list(conns.iter(o("VariableConnection")))
+    # the scalar export of the same system: 30 VariableConnections, no group
+    flat = ET.fromstring(ET.tostring(osp_document(paper, groups=False).getroot()))
+    assert len(list(flat.iter(o("VariableConnection")))) == 30
+    assert not list(flat.iter(o("VariableGroupConnection")))
+
+
+def test_osp_export_is_valid_against_the_osp_schema(paper, tmp_path):
+    from cosim.engine.export import validate_osp
+
+    xml = write_osp(paper, tmp_path)[0]
+    assert validate_osp(xml, OSP_SCHEMAS / "OspSystemStructure.xsd") == []
+    bad = tmp_path / "bad.xml"
+    bad.write_bytes(xml.read_bytes().replace(b"<VariableGroup ", b"<VariableGrup ", 1))
+    assert validate_osp(bad, OSP_SCHEMAS / "OspSystemStructure.xsd")
 
 
 def test_osp_extra_initial_values(paper):
@@ -301,7 +366,7 @@ def test_cli_export(tmp_path, fmu_dir, capsys, monkeypatch):
     assert capsys.readouterr().out.split() == [str(tmp_path / "s" / "paper.ssp")]
     assert cli.main(["export", str(PAPER), "--format", "osp", "--out", str(tmp_path / "o")]) == 0
     printed = capsys.readouterr().out.split()
-    assert printed[0] == str(tmp_path / "o" / "OspSystemStructure.xml") and len(printed) == 5
+    assert printed[0] == str(tmp_path / "o" / "OspSystemStructure.xml") and len(printed) == 9   # + 4 FMUs, 4 ports
     assert validate_ssd(tmp_path / "s" / "paper.ssp") == []
 
 

@@ -187,7 +187,7 @@ def test_master_runs_fmus_stored_under_spaces_and_non_ascii(fmu_dir, tmp_path):
 
     where = tmp_path / "dir with space" / "ünïcødé"
     where.mkdir(parents=True)
-    for f in fmu_dir.glob("*.fmu"):
+    for f in [*fmu_dir.glob("*.fmu"), *fmu_dir.glob("*_OspModelDescription.xml")]:   # FMUs and their ports
         shutil.copy(f, where / f.name)
     system = load_system(SCENARIOS / "paper.toml", fmu_dir=where)
     system = apply_overrides(system, {"system.stop_time": 0.5})

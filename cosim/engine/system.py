@@ -30,6 +30,16 @@ TOML format (read with :mod:`tomllib`, written by :func:`dump_system`)::
     [components.plant.parameters]
     R0_11 = 0.0                   # dotted names may be quoted ("pose.x" = 1) or dotted (pose.x = 1)
 
+Port connections ``"plant.pose -> controller.pose"`` name typed ports
+(OSP-IS variable groups, :mod:`cosim.engine.ospis`) instead of variables.
+An FMU's ports come from ``<modelName>_OspModelDescription.xml`` beside the
+FMU (or beside the system file), the file libcosim reads.  Before anything
+runs, both ends must agree member by member: the same group type at every
+level, the same number of members, the same unit and the same axis; every
+mismatch is reported with its location.  The connection then expands to
+scalar connections by position, as libcosim connects groups.  A name that is
+a variable of the component is a variable, never a port.
+
 Wildcard connections ``"a.p.* -> b.q.*"`` take every *output* of ``a`` whose
 name matches ``p.*`` and connect it to the variable of ``b`` named ``q.`` plus
 the same suffix, if ``b`` has it; they are expanded at validation time, from
@@ -65,19 +75,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence, Union
 
+from . import ospis
 from .errors import SystemDescriptionError
 
 __all__ = [
     "Component", "Connection", "System", "Scalar", "ALGORITHMS",
     "load_system", "dump_system", "apply_overrides", "parse_scalar",
     "validate", "unconnected_inputs", "resolve", "Resolution", "ResolvedConnection",
-    "model_description", "split_name",
+    "model_description", "split_name", "check_port_connection", "INT32_MIN", "INT32_MAX",
 ]
 
 Scalar = Union[float, int, bool, str]
 
 #: Master algorithms; see :mod:`cosim.master`.
 ALGORITHMS = ("gauss-seidel", "jacobi")
+
+#: Range of the FMI 2.0 Integer type (``fmi2Integer`` is a C ``int``, 32 bits).
+INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
 
 #: Relative tolerance for "an integer multiple of the step".
 MULTIPLE_RTOL = 1e-9
@@ -786,6 +800,10 @@ class Resolution:
     errors: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     unconnected: list[str] = field(default_factory=list)
+    #: Each component's OSP model description (its typed ports), or None.
+    ports: dict[str, Any] = field(default_factory=dict)
+    #: Why a component's OSP model description could not be read.
+    port_problems: dict[str, str] = field(default_factory=dict)
 
     def feedthrough(self, comp: str) -> dict[str, frozenset[str]]:
         """For each output of ``comp``, the names of the inputs it depends on.
@@ -807,18 +825,47 @@ class Resolution:
 _TYPES_SUPPORTED = ("Real", "Integer", "Boolean", "Enumeration")
 
 
+def _bound(var, key: str):
+    """A declared ``min``/``max`` of a variable (or of its declared type) as a number, or None."""
+    raw = getattr(var, key, None)
+    if raw is None and getattr(var, "declaredType", None) is not None:
+        raw = getattr(var.declaredType, key, None)
+    if raw is None:
+        return None
+    try:
+        return int(raw) if var.type in ("Integer", "Enumeration") else float(raw)
+    except (TypeError, ValueError):
+        return None
+
+
 def _check_parameter(value: Any, var) -> str:
+    """What is wrong with setting ``var`` to ``value`` (text after the variable's name), or ``""``.
+
+    Checks the FMI type (Integer and Enumeration: an integer within the 32-bit
+    ``fmi2Integer``; Boolean: true or false; Real: a finite number) and the
+    variable's declared ``min`` and ``max`` (or its declared type's).
+    """
     t = var.type
+    shown = _toml_value(value) if _tomlable(value) else repr(value)
     if t == "Real" and not _is_number(value):
-        return f"is Real; expected a number, not {_toml_value(value) if _tomlable(value) else repr(value)}"
+        return f"is Real; expected a number, not {shown}"
     if t in ("Integer", "Enumeration") and not (isinstance(value, int) and not isinstance(value, bool)):
-        return f"is {t}; expected an integer, not {_toml_value(value) if _tomlable(value) else repr(value)}"
+        return f"is {t}; expected an integer, not {shown}"
     if t == "Boolean" and not isinstance(value, bool):
-        return f"is Boolean; expected true or false, not {_toml_value(value) if _tomlable(value) else repr(value)}"
+        return f"is Boolean; expected true or false, not {shown}"
     if t == "String" and not isinstance(value, str):
         return f"is String; expected a string, not {value!r}"
     if t == "Real" and not math.isfinite(float(value)):
         return f"is Real; expected a finite number, not {value!r}"
+    if t in ("Integer", "Enumeration") and not INT32_MIN <= value <= INT32_MAX:
+        return (f"= {value} is outside the FMI {t} range [{INT32_MIN}, {INT32_MAX}] (32 bits; it would be "
+                f"wrapped to {(value - INT32_MIN) % 2 ** 32 + INT32_MIN}); use a value in that range")
+    if t in ("Real", "Integer", "Enumeration"):
+        lo, hi = _bound(var, "min"), _bound(var, "max")
+        if lo is not None and value < lo:
+            return f"= {shown} is below its declared min = {_toml_value(lo)}; use a value >= {_toml_value(lo)}"
+        if hi is not None and value > hi:
+            return f"= {shown} is above its declared max = {_toml_value(hi)}; use a value <= {_toml_value(hi)}"
     return ""
 
 
@@ -861,6 +908,15 @@ def resolve(system: System) -> Resolution:
         res.fmus[c.name] = p
         res.descriptions[c.name] = md
         res.variables[c.name] = {v.name: v for v in md.modelVariables}
+        also = [Path(system.source).parent] if system.source else []
+        side = ospis.find(p, [md.modelName, md.coSimulation.modelIdentifier], also)
+        res.ports[c.name] = None
+        if side is not None:
+            try:
+                res.ports[c.name] = ospis.read(side)
+            except ospis.OspError as exc:
+                res.port_problems[c.name] = str(exc)
+                warn.append(f"{loc}: {label} its ports cannot be used: {exc}")
 
     # parameters
     for c in system.components:
@@ -899,16 +955,38 @@ def resolve(system: System) -> Resolution:
         if v is None:
             want = "output" if side == "source" else "input"
             cands = [n for n, x in vars_.items() if x.causality == want]
-            err.append(f"{loc}: connections[{i}] {text!r}: {side} component {comp!r} has no variable {var!r}"
-                       f"{_suggest(var, cands or vars_)}")
+            omd = res.ports.get(comp)
+            if omd is not None:
+                hint = _suggest(var, cands + omd.names) or f" (its ports: {', '.join(omd.names)})"
+                err.append(f"{loc}: connections[{i}] {text!r}: {side} component {comp!r} has no variable or port "
+                           f"{var!r}{hint}")
+            else:
+                why = res.port_problems.get(comp) or (
+                    f"no {ospis.sidecar_name(res.descriptions[comp].modelName)} beside {res.fmus[comp]}")
+                err.append(f"{loc}: connections[{i}] {text!r}: {side} component {comp!r} has no variable {var!r}"
+                           f"{_suggest(var, cands or vars_)} (and no ports: {why})")
             return None
         return comp, v
+
+    def port(comp: str, name: str):
+        """The group ``name`` of ``comp`` if it is a port and not a variable, else None."""
+        omd = res.ports.get(comp)
+        if omd is None or name in res.variables.get(comp, {}):
+            return None
+        return omd.group(name)
 
     expanded: list[ResolvedConnection] = []
     for i, conn in enumerate(system.connections):
         text = str(conn)
         if conn.syntax_problem():
             continue  # reported by check_structure
+        if not conn.is_wildcard:
+            sc, sn = split_name(conn.src)
+            dc, dn = split_name(conn.dst)
+            sg, dg = port(sc, sn), port(dc, dn)
+            if sg is not None or dg is not None:
+                expanded += _expand_port(res, i, text, (sc, sn, sg), (dc, dn, dg), err)
+                continue
         if conn.is_wildcard:
             sc, sp = split_name(conn.src)
             dc, dp = split_name(conn.dst)
@@ -948,7 +1026,7 @@ def resolve(system: System) -> Resolution:
     driven: dict[tuple[str, str], ResolvedConnection] = {}
     for rc in expanded:
         where = f"{loc}: connections[{rc.index}] {rc.text!r}"
-        pair = "" if not rc.text.endswith("*") else f" ({rc})"
+        pair = "" if rc.text == str(rc) else f" ({rc})"
         ok = True
         if rc.src_var.causality != "output":
             err.append(f"{where}{pair}: source '{rc.src}.{rc.src_var.name}' is {_a(rc.src_var.causality)}; "
@@ -1029,6 +1107,83 @@ def resolve(system: System) -> Resolution:
                 hint = _suggest(pattern, all_full)
             err.append(f"{loc}: recording.variables[{j}] {pattern!r} matches no variable{hint}")
     return res
+
+
+def check_port_connection(res: Resolution, src: str, src_group, dst: str, dst_group) -> list[str]:
+    """Every reason why ports ``src.src_group -> dst.dst_group`` cannot be connected.
+
+    Checks each group against its FMU (members exist, their units are the
+    FMU's, one causality), the direction (outputs to inputs) and, member by
+    member, group type, number of members, unit and axis
+    (:func:`cosim.engine.ospis.compare`).  The export uses it too: it writes a
+    group connection only where this returns nothing.
+
+    Returns
+    -------
+    list of str
+        Messages without location; empty if the connection is sound.
+    """
+    out: list[str] = []
+    vs, vd = res.variables[src], res.variables[dst]
+    for comp, g, vars_ in ((src, src_group, vs), (dst, dst_group, vd)):
+        out += ospis.check_against(g, vars_, f"{comp}.{g.name}")
+    if out:
+        return out
+    for comp, g, vars_, want in ((src, src_group, vs, "output"), (dst, dst_group, vd, "input")):
+        bad = [m.ref for m in g.flat() if vars_[m.ref].causality != want]
+        if bad:
+            out.append(f"port '{comp}.{g.name}' has {vars_[bad[0]].causality}s ({', '.join(bad)}); "
+                       f"a connection goes from an output port to an input port")
+    ea, eb = ospis.effective(src_group, vs), ospis.effective(dst_group, vd)
+
+    def units(comp: str, g) -> dict:
+        md, omd = res.descriptions[comp], res.ports.get(comp)
+        defined = omd.units if omd is not None else {}
+        return {v.unit: defined.get(v.unit) or ospis.unit_signature(md.unitDefinitions, v.unit)
+                for x in g.walk() for v in x.variables if v.unit}
+
+    out += [f"port mismatch: {m}; {_PORT_FIX}" for m in ospis.compare(ea, eb, src, dst, units(src, ea), units(dst, eb))]
+    return out
+
+
+_PORT_FIX = ("connect ports whose members agree in type, unit and axis, or connect the variables one by one")
+
+
+def _expand_port(res: Resolution, i: int, text: str, src: tuple, dst: tuple, err: list[str]) -> list:
+    """Check a port connection member by member and expand it by position.
+
+    ``src`` and ``dst`` are ``(component, name, group or None)``; a None group
+    means that side names no port.  Problems go to ``err``; the scalar
+    connections are returned only if there are none.
+    """
+    loc = res.system.location
+    where = f"{loc}: connections[{i}] {text!r}"
+    (sc, sn, sg), (dc, dn, dg) = src, dst
+    n0 = len(err)
+    for side, comp, name, g in (("source", sc, sn, sg), ("destination", dc, dn, dg)):
+        if g is not None:
+            continue
+        if comp not in res.system.component_names:
+            err.append(f"{where}: unknown component {comp!r}{_suggest(comp, res.system.component_names)}")
+        elif comp not in res.variables:
+            pass  # its FMU already failed
+        elif name in res.variables[comp]:
+            err.append(f"{where}: connects a port to the variable '{comp}.{name}'; connect a port to a port "
+                       f"(names: {', '.join(res.ports[comp].names) if res.ports.get(comp) else 'none'}) "
+                       f"or a variable to a variable")
+        else:
+            omd = res.ports.get(comp)
+            names = omd.names if omd is not None else []
+            why = "" if omd is not None else " (it has no OSP model description)"
+            err.append(f"{where}: {side} component {comp!r} has no port or variable {name!r}"
+                       f"{_suggest(name, names + list(res.variables[comp]))}{why}")
+    if len(err) > n0:
+        return []
+    err.extend(f"{where}: {p}" for p in check_port_connection(res, sc, sg, dc, dg))
+    if len(err) > n0:
+        return []
+    vs, vd = res.variables[sc], res.variables[dc]
+    return [ResolvedConnection(i, text, sc, vs[a], dc, vd[b]) for a, b in ospis.member_pairs(sg, dg)]
 
 
 def _a(causality: str) -> str:

@@ -1,0 +1,177 @@
+"""What every export format shares: namespaces, value formats, the resolved
+system, file names of the FMUs, and the typed ports that travel with them."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any, Union
+
+from .. import ospis
+from ..errors import SystemDescriptionError
+from ..system import Resolution, System, resolve
+
+FORMATS = ("ssp", "osp", "container")
+
+#: XML namespaces.  libcosim's SSP parser matches the *prefixes* literally
+#: ("ssd:System", "osp:Algorithm"), so these prefixes are part of the format.
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
+    "cosim": "https://github.com/auv-ppc-cosim/annotations",
+}
+OSP_NS = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
+OSP_FILE = "OspSystemStructure.xml"
+SSD_FILE = "SystemStructure.ssd"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
+#: ``numWorkerThreads`` of the OSP annotation.  All pythonfmu FMUs of a process
+#: share one interpreter and its GIL, so libcosim's worker threads cannot step
+#: them in parallel; its pool busy-waits (``std::this_thread::yield``) while
+#: the GIL holder works.  0 threads: libcosim steps them in the calling thread
+#: (measured here: 4-6x faster than the default pool on 2 cores).
+LIBCOSIM_WORKER_THREADS = 0
+_SSC_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
+              "Enumeration": "Integer"}
+_BASE_UNIT_KEYS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _register_namespaces() -> None:
+    for p, uri in NS.items():
+        ET.register_namespace(p, uri)
+
+
+# --------------------------------------------------------------------------- values
+
+
+def format_value(value: Any, vtype: str) -> str:
+    """The XML text of a start value of an FMI variable of type ``vtype``.
+
+    Reals use :func:`repr` (round-trips exactly); Booleans ``true``/``false``.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite Real (no XML schema type of the formats here allows it
+        as a start value in every tool).
+    """
+    if vtype == "Real":
+        x = float(value)
+        if not math.isfinite(x):
+            raise ValueError(f"{value!r} is not a finite Real")
+        return repr(x)
+    if vtype in ("Integer", "Enumeration"):
+        return str(int(value))
+    if vtype == "Boolean":
+        return "true" if bool(value) else "false"
+    return str(value)
+
+
+def step_nanoseconds(step: float) -> int:
+    """``step`` [s] as whole nanoseconds, libcosim's time unit.
+
+    Raises
+    ------
+    ValueError
+        If ``step`` is no whole number of nanoseconds (libcosim would truncate it).
+    """
+    ns = step * 1e9
+    k = round(ns)
+    if k < 1 or abs(ns - k) > 1e-9 * max(1.0, ns):
+        raise ValueError(f"step = {step!r} s is not a whole number of nanoseconds; libcosim keeps time as "
+                         f"integer nanoseconds and would truncate it to {math.floor(ns)} ns")
+    return k
+
+
+# --------------------------------------------------------------------------- resolution
+
+
+def _resolved(system: System) -> Resolution:
+    res = resolve(system)
+    if res.errors:
+        raise SystemDescriptionError(res.errors)
+    return res
+
+
+def _fmu_file_names(res: Resolution) -> dict[str, str]:
+    """Archive name of each component's FMU: ``<stem>.fmu``, one file per distinct FMU."""
+    by_path: dict[Path, str] = {}
+    used: set[str] = set()
+    names: dict[str, str] = {}
+    for c in res.system.components:
+        p = Path(res.fmus[c.name]).resolve()
+        if p not in by_path:
+            stem, n = p.stem, 1
+            name = f"{stem}.fmu"
+            while name in used:
+                n += 1
+                name = f"{stem}_{n}.fmu"
+            used.add(name)
+            by_path[p] = name
+        names[c.name] = by_path[p]
+    return names
+
+
+def _interface(res: Resolution, comp: str) -> list[Any]:
+    """Inputs, outputs and parameters of a component, in model-description order."""
+    md = res.descriptions[comp]
+    return [v for v in md.modelVariables if v.causality in ("input", "output", "parameter")]
+
+
+def _parameters(res: Resolution, comp: str) -> list[tuple[Any, str]]:
+    """``(variable, text)`` of every scenario parameter of ``comp``, in scenario order."""
+    vars_ = res.variables[comp]
+    out = []
+    for name, value in res.system.component(comp).parameters.items():
+        v = vars_[name]
+        out.append((v, format_value(value, v.type)))
+    return out
+
+
+# --------------------------------------------------------------------------- typed ports
+
+
+def sidecars(res: Resolution) -> dict[str, Path]:
+    """``{file name: path}`` of every component's OSP model description (its ports).
+
+    The file name is ``<modelName>_OspModelDescription.xml``, the name libcosim
+    looks for beside the FMU.
+
+    Raises
+    ------
+    ValueError
+        If two different FMUs with the same model name have different files
+        (they cannot both sit beside the exported FMUs).
+    """
+    out: dict[str, Path] = {}
+    for c in res.system.components:
+        omd = res.ports.get(c.name)
+        if omd is None or omd.source is None:
+            continue
+        name = ospis.sidecar_name(res.descriptions[c.name].modelName)
+        src = Path(omd.source)
+        if name in out and out[name] != src and out[name].read_bytes() != src.read_bytes():
+            raise ValueError(f"{res.system.location}: two FMUs named {res.descriptions[c.name].modelName!r} carry "
+                             f"different {name} ({out[name]} and {src}); the export can hold only one; rename one "
+                             f"model")
+        out.setdefault(name, src)
+    return out
+
+
+def copy_sidecars(res: Resolution, out_dir: Path) -> list[Path]:
+    """Copy every OSP model description into ``out_dir``; return the copies."""
+    paths = []
+    for name, src in sidecars(res).items():
+        dst = Path(out_dir) / name
+        shutil.copyfile(src, dst)
+        paths.append(dst)
+    return paths
