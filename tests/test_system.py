@@ -7,6 +7,7 @@ problem, since that is the behaviour users rely on.
 
 from __future__ import annotations
 
+import math
 import re
 import shutil
 import textwrap
@@ -393,3 +394,62 @@ def test_run_time_checks_collect_everything_at_once(toy_fmu_dir):
 def test_system_rejects_bad_connection_strings():
     with pytest.raises(SystemDescriptionError, match=r"system 's': connections\[1\] 'a.y -> b'"):
         System("s", [Component("a", "ToySource")], ["a.y -> b.u", "a.y -> b"], step=0.1, stop_time=1.0)
+
+
+# --------------------------------------------------------------------------- parameter ranges
+
+
+@pytest.fixture(scope="module")
+def bounded_fmu_dir(tmp_path_factory) -> Path:
+    """ToyBounded.fmu (declared min/max) beside copies of the other toy FMUs."""
+    from pythonfmu.builder import FmuBuilder
+
+    dest = tmp_path_factory.mktemp("bounded")
+    FmuBuilder.build_FMU(Path(__file__).resolve().parent / "toyfmus" / "ToyBounded.py", dest=dest)
+    return dest
+
+
+def bounded(d, **params) -> System:
+    return System("bounded", [Component("b", "ToyBounded", params)], [], step=0.1, stop_time=1.0, fmu_dir=d)
+
+
+def test_integer_parameters_must_fit_fmi2_integer(bounded_fmu_dir, toy_fmu_dir):
+    from fmpy import read_model_description
+
+    md = read_model_description(str(bounded_fmu_dir / "ToyBounded.fmu"))
+    assert {v.name: (v.min, v.max) for v in md.modelVariables}["level"] == ("0", "10")   # the oracle
+    probs = validate(bounded(bounded_fmu_dir, seed=4294967297))
+    p = assert_one(probs, "system 'bounded': [components.b.parameters] seed:", "'b.seed' = 4294967297",
+                   "outside the FMI Integer range [-2147483648, 2147483647]", "wrapped to 1", "use a value in")
+    assert len(probs) == 1, probs
+    assert_one(validate(bounded(bounded_fmu_dir, seed=-2 ** 31 - 1)), "seed:", "wrapped to 2147483647")
+    assert validate(bounded(bounded_fmu_dir, seed=2 ** 31 - 1)) == []
+    assert validate(bounded(bounded_fmu_dir, seed=-2 ** 31)) == []
+    # an unbounded Integer parameter of another FMU, through TOML, is checked the same way
+    s = toy(toy_fmu_dir, ["integ.x -> gain.u", "src.y -> gain.w", "gain.y -> integ.u"],
+            integ={"n_param": 2 ** 40})
+    assert_one(validate(s), "[components.integ.parameters] n_param:", "= 1099511627776", "range")
+
+
+def test_parameters_within_declared_min_and_max(bounded_fmu_dir):
+    assert validate(bounded(bounded_fmu_dir, level=0, gain=-1.0)) == []
+    assert validate(bounded(bounded_fmu_dir, level=10, gain=1)) == []
+    probs = validate(bounded(bounded_fmu_dir, level=11, gain=-1.5, flag=1, seed=True))
+    assert_one(probs, "[components.b.parameters] level:", "'b.level' = 11 is above its declared max = 10",
+               "use a value <= 10")
+    assert_one(probs, "[components.b.parameters] gain:", "'b.gain' = -1.5 is below its declared min = -1.0",
+               "use a value >= -1.0")
+    assert_one(probs, "[components.b.parameters] flag:", "is Boolean; expected true or false, not 1")
+    assert_one(probs, "[components.b.parameters] seed:", "is Integer; expected an integer, not true")
+    assert len(probs) == 4
+    assert_one(validate(bounded(bounded_fmu_dir, level=-1)), "level:", "below its declared min = 0")
+    assert_one(validate(bounded(bounded_fmu_dir, gain=math.inf)), "gain:", "expected a finite number")
+
+
+def test_out_of_range_parameters_are_refused_by_run(bounded_fmu_dir):
+    from cosim.engine.master import run
+
+    with pytest.raises(SystemDescriptionError, match="outside the FMI Integer range"):
+        run(bounded(bounded_fmu_dir, seed=4294967297))
+    res = run(bounded(bounded_fmu_dir, level=10, gain=0.25))
+    assert res.data["b.y"][-1] == 2.5

@@ -6,7 +6,8 @@ paper's order for the container's sequential mode, the same step, the same
 initialization.
 
 - **libcosim** (libcosimpy), on the exported ``.ssp`` and
-  ``OspSystemStructure.xml``: 20 s of the paper scenario agree with our
+  ``OspSystemStructure.xml`` (connected by variable groups, and bitwise equal
+  to the same file connected scalar by scalar): 20 s of the paper scenario agree with our
   Jacobi master to 1e-9 relative (max |difference| / max |value| per column;
   measured here about 1e-11).  The residual comes from libcosim's time:
   integer nanoseconds, so it passes ``t_k = k*1e6 ns / 1e9`` and
@@ -99,7 +100,8 @@ def jacobi20(fmu_dir):
 def exports(fmu_dir, tmp_path_factory):
     s = load_system(PAPER, fmu_dir=fmu_dir)
     d = tmp_path_factory.mktemp("exports")
-    return {"ssp": write_ssp(s, d / "ssp"), "osp": write_osp(s, d / "osp")[0]}
+    return {"ssp": write_ssp(s, d / "ssp"), "osp": write_osp(s, d / "osp")[0],
+            "osp-scalar": write_osp(s, d / "osp-scalar", groups=False)[0]}
 
 
 def test_libcosim_ssp_matches_our_jacobi_master_for_20_s(exports, jacobi20):
@@ -112,10 +114,40 @@ def test_libcosim_ssp_matches_our_jacobi_master_for_20_s(exports, jacobi20):
     assert max(rel.values()) <= RTOL, rel
 
 
-def test_libcosim_osp_matches_our_jacobi_master(exports, jacobi20):
-    lc = run_libcosim(exports["osp"], 2.0, COLUMNS, 0.01)
-    rel = relative_differences(lc, jacobi20[1:201], COLUMNS)
-    _report("libcosim (OSP) vs our Jacobi master, 2 s", rel)
+#: Every input the group connections drive, and the output that drives it.
+WIRING = {**{f"controller.pose.{c}": f"plant.pose.{c}" for c in POSE[:12]},
+          **{f"controller.nu.{c}": f"plant.nu.{c}" for c in "uqr"},
+          **{f"controller.ref.{c}": f"reference.ref.{c}" for c in "xyz"},
+          **{f"plant.tau.{c}": f"controller.tau.{c}" for c in "XMN"},
+          **{f"plant.wave.{c}": f"disturbance.wave.{c}" for c in "XYZKMN"},
+          **{f"plant.current.{c}": f"disturbance.current.{c}" for c in "xyz"}}
+INPUTS = list(WIRING)
+
+
+def test_libcosim_wires_every_member_of_every_group_connection(exports):
+    """Each input driven by a group connection holds its own source output's value of the
+    previous step (libcosim's Jacobi exchange), member by member: nothing crossed, nothing left out."""
+    lc = run_libcosim(exports["osp"], 0.05, sorted(set(WIRING) | set(WIRING.values())))
+    assert len(lc) == 50
+    for dst, src in WIRING.items():
+        assert np.array_equal(lc[dst][1:], lc[src][:-1]), (dst, src)
+    assert np.max(np.abs(lc["plant.wave.K"])) > 0.0 and np.all(lc["plant.current.y"] == -2.5)
+
+
+def test_libcosim_group_connected_osp_equals_the_scalar_one_and_our_jacobi_master_for_20_s(exports, jacobi20):
+    """The OSP export connected by variable groups (tests/test_export.py shows it has no scalar
+    connection left) runs in libcosim bitwise like the same system connected scalar by scalar,
+    and within 1e-9 of our Jacobi master, over the paper scenario's first 20 s."""
+    text = exports["osp"].read_text()
+    assert text.count("<VariableGroupConnection>") == 6 and "<VariableConnection>" not in text
+    groups = run_libcosim(exports["osp"], 20.0, COLUMNS + INPUTS, 0.01)
+    scalars = run_libcosim(exports["osp-scalar"], 20.0, COLUMNS + INPUTS, 0.01)
+    assert len(groups) == len(scalars) == 2000
+    for c in ("time", *COLUMNS, *INPUTS):
+        assert np.array_equal(groups[c], scalars[c]), c
+    ours = jacobi20[1:]
+    rel = relative_differences(groups, ours, COLUMNS)
+    _report("libcosim (OSP, group connections) vs our Jacobi master, 20 s", rel)
     assert max(rel.values()) <= RTOL, rel
 
 
