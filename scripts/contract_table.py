@@ -2,9 +2,12 @@
 """Print the FMU interface contract (every variable) as Markdown tables.
 
     python scripts/contract_table.py > /tmp/contract.md
+    python scripts/contract_table.py --ports      # the typed ports (OSP-IS groups) instead
 
-The README's "Interface contract" section is this output; a test checks that
-the two agree, so the README cannot drift from the FMUs.
+The README's "Interface contract" section is this output (the ports table
+between ``<!-- ports:begin -->`` and ``<!-- ports:end -->``, the variables
+between ``<!-- contract:begin -->`` and ``<!-- contract:end -->``); tests
+check that they agree, so the README cannot drift from the FMUs.
 """
 
 from __future__ import annotations
@@ -37,7 +40,47 @@ def table(model: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def main() -> int:
+def _members(port, units: dict[str, str]) -> str:
+    from auvppc_fmi.ports import Member
+
+    own = [m for m in port.members if isinstance(m, Member)]
+    nested = [m for m in port.members if not isinstance(m, Member)]
+    parts = []
+    if own:
+        def one(m):
+            extra = ", ".join(x for x in (units.get(m.ref) or "", m.axis or "") if x)
+            return f"`{m.ref}`" + (f" [{extra}]" if extra else "")
+        parts.append(", ".join(one(m) for m in own))
+    for n in nested:
+        parts.append(f"{n.kind} `{n.name}`: {_members(n, units)}")
+    return "; ".join(parts)
+
+
+def ports_table() -> str:
+    """One row per top-level port of every FMU: name, direction, type and members with unit and axis."""
+    from auvppc_fmi.ports import ports_of
+
+    out = ["| FMU | port | direction | type | members [unit, axis] |", "|---|---|---|---|---|"]
+    for model in MODELS:
+        specs = {v.name: v for v in importlib.import_module(model).VARIABLES}
+        units = {n: v.unit for n, v in specs.items()}
+        for port in ports_of(model):
+            first = port
+            while not hasattr(first, "ref"):
+                first = first.members[0]
+            out.append(f"| {model} | `{port.name}` | {specs[first.ref].causality} | {port.kind} | "
+                       f"{_members(port, units)} |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if args == ["--ports"]:
+        print(ports_table())
+        return 0
+    if args:
+        print("usage: contract_table.py [--ports]", file=sys.stderr)
+        return 2
     print("\n".join(table(m) for m in MODELS))
     return 0
 

@@ -355,3 +355,14 @@ def test_the_export_writes_no_group_connection_whose_units_differ(ported_fmu_dir
     root = ET.parse(write_osp(toy(d, s.connections), tmp_path / "b")[0]).getroot()
     assert not list(root.iter(q("VariableGroupConnection")))
     assert len(list(root.iter(q("VariableConnection")))) == 3
+
+
+def test_readme_ports_table_matches_the_port_tables():
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run([sys.executable, str(root / "scripts" / "contract_table.py"), "--ports"], check=True,
+                         capture_output=True, text=True).stdout
+    block = (root / "README.md").read_text().split("<!-- ports:begin -->\n", 1)[1].split("<!-- ports:end -->")[0]
+    assert block.strip() == out.strip(), "README ports table is stale: paste scripts/contract_table.py --ports"
