@@ -355,6 +355,18 @@ def test_container_structure(paper, resolved, tmp_path, algorithm):
     assert outs == {f"{c.name}.{v.name}" for c in paper.components
                     for v in resolved.descriptions[c.name].modelVariables if v.causality == "output"}
     assert float(cmd.defaultExperiment.stopTime) == 200.0 and float(cmd.defaultExperiment.stepSize) == 0.001
+    # its own ports beside it: the components' output ports, renamed like its variables
+    from cosim.engine import ospis
+
+    side = tmp_path / f"{cmd.modelName}_OspModelDescription.xml"
+    assert ospis.validate(side, OSP_SCHEMAS / "OspModelDescription-1.0.1.xsd") == []
+    omd = ospis.read(side)
+    assert sorted(g.name for g in omd.groups) == sorted(
+        ["plant.pose", "plant.euler", "plant.nu", "plant.nu.actuated", "controller.tau", "controller.cmd",
+         "disturbance.wave", "disturbance.current", "reference.ref"])
+    assert all(v.ref in outs and v.unit for g in omd.groups for v in g.flat())
+    pose = omd.group("plant.pose.position")
+    assert [(v.ref, v.unit, v.axis) for v in pose.variables] == [(f"plant.pose.{c}", "m", c) for c in "xyz"]
 
 
 # --------------------------------------------------------------------------- command line

@@ -7,6 +7,7 @@ import tempfile
 from pathlib import Path
 from typing import Union
 
+from .. import ospis
 from ..system import Resolution, System
 from .common import _parameters, _resolved
 
@@ -62,6 +63,9 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
     controller (direct feedthrough) answers with the law on those inputs at
     the current communication point, so this is harmless.
 
+    Beside the container, :func:`container_ports` writes its own OSP model
+    description: the components' output ports as the container's ports.
+
     Returns
     -------
     Path
@@ -106,4 +110,45 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
                              auto_local=False)
         ct.make_fmu(f"{system.name}.fmu", float(system.step), sequential=sequential)
         shutil.move(str(tmp / f"{system.name}.fmu"), target)
+    container_ports(res, target)
     return target
+
+
+def _renamed(g: "ospis.VariableGroup", comp: str) -> "ospis.VariableGroup":
+    return ospis.VariableGroup(g.type, f"{comp}.{g.name}",
+                               tuple(ospis.GroupVariable(f"{comp}.{v.ref}", v.unit, v.axis) for v in g.variables),
+                               tuple(_renamed(x, comp) for x in g.groups))
+
+
+def container_ports(res: Resolution, fmu: Path) -> Path | None:
+    """Write the container's own OSP model description beside it; return it (None if no ports).
+
+    The container's variables are the components' outputs, named
+    ``<component>.<variable>``; so its ports are every component's output
+    ports, renamed ``<component>.<port>`` (members ``<component>.<variable>``),
+    with units (the container's model description has none) and the unit
+    definitions of the components' files.
+    """
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    names = {v.name for v in md.modelVariables if v.causality == "output"}
+    groups, units = [], {}
+    for c in res.system.components:
+        omd = res.ports.get(c.name)
+        if omd is None:
+            continue
+        for g in omd.groups:
+            e = ospis.effective(g, res.variables[c.name])
+            if all(f"{c.name}.{v.ref}" in names for v in e.flat()):
+                groups.append(_renamed(e, c.name))
+                for v in e.flat():
+                    sig = omd.units.get(v.unit) if v.unit else None
+                    if v.unit and sig is None:
+                        sig = ospis.unit_signature(res.descriptions[c.name].unitDefinitions, v.unit)
+                    if v.unit and sig is not None:
+                        units.setdefault(v.unit, sig)
+    if not groups:
+        return None
+    return ospis.write(ospis.OspModelDescription(tuple(groups), units),
+                       fmu.parent / ospis.sidecar_name(md.modelName))
