@@ -8,6 +8,8 @@
     python -m cosim export SCENARIO --format ssp|osp|container --out DIR [--algorithm A] [--set ...]
     python -m cosim verify [SCENARIO] [--stop-time T] [--out DIR]
     python -m cosim campaign [NAME|SCENARIO] [--spec FILE.toml] [--runs N] [--workers 2] [--out DIR]
+    python -m cosim check FMU [FMU ...] [--out DIR] [--only CHECK,...] [--stop-time T] [--step H]
+                          [--inputs FILE.csv] [--ref FILE.csv]
 """
 
 from __future__ import annotations
@@ -251,6 +253,11 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("campaign", help="robustness campaign over perturbed parameters (docs/campaigns.md)")
     campaign_arguments(c)
     c.set_defaults(func=cmd_campaign)
+    from .engine.check import cli as check_cli
+
+    k = sub.add_parser("check", help="FMI 2.0 co-simulation compliance checklist on any FMU (docs/check.md)")
+    check_cli.add_arguments(k, default_out=str(paths.home() / "checks"))
+    k.set_defaults(func=check_cli.main)
     return ap
 
 

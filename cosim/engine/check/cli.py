@@ -1,0 +1,69 @@
+"""``check`` subcommand: ``add_arguments(parser)`` and ``main(args)`` for any
+argparse front end (the project's ``python -m cosim check`` uses them).
+
+Exit status: 0 if every check passed (or was skipped / not applicable), 1 if
+a check failed, 2 if an FMU (or an option file) cannot be read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["add_arguments", "main"]
+
+
+def add_arguments(parser: argparse.ArgumentParser, default_out: str | None = None) -> None:
+    """Options of ``check``."""
+    from .model import Options
+
+    d = Options()
+    parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 co-simulation FMU(s) to check")
+    parser.add_argument("--out", default=default_out,
+                        help="directory for report.json and report.md" + (f" (default: {default_out})"
+                                                                          if default_out else ""))
+    parser.add_argument("--only", default=None, metavar="CHECK,...",
+                        help="comma-separated check ids or groups (e.g. sequence,state.get_set)")
+    parser.add_argument("--stop-time", type=float, default=None,
+                        help="stop time of every run [s] (default: the DefaultExperiment's, at most "
+                             f"{d.max_steps} steps)")
+    parser.add_argument("--step", type=float, default=None, help="communication step [s] (default: the "
+                                                                 "DefaultExperiment's)")
+    parser.add_argument("--inputs", default=None, metavar="FILE.csv",
+                        help="input signals (time, then input names), applied at every communication point")
+    parser.add_argument("--ref", default=None, metavar="FILE.csv",
+                        help="cross-check reference <Model>_ref.csv (with <Model>_ref.opt beside it)")
+    parser.add_argument("--timeout", type=float, default=d.timeout, help="seconds per child process")
+    parser.add_argument("--jobs", type=int, default=d.jobs, help="child processes at a time")
+    parser.add_argument("--lifecycles", type=int, default=d.lifecycles, help="memory.lifecycles: lifecycles measured")
+    parser.add_argument("--list", action="store_true", help="list the checks and exit")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``check``: print a table, write the reports, return the exit status."""
+    from .model import Options
+    from .registry import select
+    from .report import table, write_reports
+    from .runner import OptionsError, check_fmus
+
+    if getattr(args, "list", False):
+        for c in select():
+            print(f"{c.id:34s} {c.title}  [{c.clause}]")
+        return 0
+    only = [s.strip() for s in args.only.split(",") if s.strip()] if args.only else None
+    opts = Options(stop_time=args.stop_time, step=args.step, inputs=args.inputs, ref=args.ref,
+                   timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles)
+    try:
+        report = check_fmus(args.fmus, opts, only)
+    except OptionsError as exc:
+        print(f"check: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"check: {exc}", file=sys.stderr)
+        return 2
+    print(table(report))
+    if args.out:
+        pj, pm = write_reports(report, Path(args.out))
+        print(f"written: {pj}, {pm}")
+    return report.exit_status

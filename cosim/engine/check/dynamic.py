@@ -1,0 +1,619 @@
+"""Dynamic checks: each body runs in its own child process (:mod:`.child`)
+and drives the FMU through :class:`.driver.Instance`.
+
+Conventions of every body:
+
+- the *baseline* is a run with start values (and ``--inputs`` if given) from
+  the experiment's start to its stop, stop time not defined; if the baseline
+  itself fails, the check is ``skipped`` naming the failing call (the failure
+  is ``run.start_values``'s), so that one defect fails one check;
+- a deviation from the baseline (a rerun that differs, a refused legal call)
+  is this check's failure; comparisons are bit for bit (NaN payloads
+  included) unless a tolerance is stated;
+- nothing is called on an instance after ``fmi2Fatal``;
+- an illegal call is *refused* when it returns fmi2Discard, fmi2Error or
+  fmi2Fatal and the process survives (a later ``fmi2FreeInstance`` too); the
+  note says when the status is not the one the standard names.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from typing import Callable, Optional
+
+import numpy as np
+
+from .driver import DISCARD, ERROR, FATAL, OK, WARNING, Driver, Instance, status_name
+from .model import Model, Options
+from .registry import FAIL, NA, PASS, SKIPPED, Check, Outcome, register
+
+__all__ = ["BODIES", "Prereq", "Failed"]
+
+#: check id -> body(driver, extra) -> Outcome, run in a child process.
+BODIES: dict[str, Callable[[Driver, dict], Outcome]] = {}
+
+
+class Prereq(Exception):
+    """The baseline this check builds on failed: the outcome is ``skipped``."""
+
+    def __init__(self, reason: str, call: str = ""):
+        super().__init__(reason)
+        self.reason, self.call = reason, call
+
+
+class Failed(Exception):
+    """This check's failure, with the call that showed it."""
+
+    def __init__(self, evidence: str, call: str = ""):
+        super().__init__(evidence)
+        self.evidence, self.call = evidence, call
+
+
+def _desc(inst: Instance, st: int) -> str:
+    return f"{inst.last} -> {status_name(st)}"
+
+
+def _log(inst: Instance) -> str:
+    tail = inst.log_tail(3)
+    return f"; FMU log: {' | '.join(tail)}" if tail else ""
+
+
+# --------------------------------------------------------------------------- baseline helpers
+
+def start(drv: Driver, inst: Instance, stop_defined: bool = False, tol: float | None = None,
+          t0: float | None = None, fail: type = Prereq) -> None:
+    """setupExperiment, enterInitializationMode, inputs at t0, exitInitializationMode."""
+    t0 = drv.start if t0 is None else t0
+    for f in (lambda: inst.setup(t0, drv.stop if stop_defined else None, tol), inst.enter,
+              lambda: inst.set(drv.inputs_at(t0)), inst.exit):
+        st = f()
+        if st > WARNING:
+            what = "initialization with start values" + (" and --inputs" if drv.signal else "")
+            raise fail(f"{what} fails: {_desc(inst, st)}{_log(inst)}" +
+                       ("; see run.start_values" if fail is Prereq else ""), _desc(inst, st))
+
+
+def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = None, fail: type = Prereq,
+          what: str = "the run") -> np.ndarray:
+    """Step through ``pts[k0] .. pts[k1]``; rows of outputs after each step (float64)."""
+    k1 = len(pts) - 1 if k1 is None else k1
+    rows = []
+    for k in range(k0, k1):
+        t0, t1 = float(pts[k]), float(pts[k + 1])
+        if drv.signal:
+            st = inst.set(drv.inputs_at(t0))
+            if st > WARNING:
+                raise fail(f"{what}: setting the inputs at t = {t0:g} s: {_desc(inst, st)}{_log(inst)}",
+                           _desc(inst, st))
+        st = inst.step(t0, t1 - t0)
+        if st > WARNING:
+            raise fail(f"{what}: {_desc(inst, st)} at t = {t0:g} s{_log(inst)}"
+                       + ("; see run.start_values" if fail is Prereq else ""), _desc(inst, st))
+        st, row = inst.get(drv.outputs)
+        if st > WARNING:
+            raise fail(f"{what}: reading the outputs at t = {t1:g} s: {_desc(inst, st)}{_log(inst)}",
+                       _desc(inst, st))
+        rows.append(row)
+    return np.array(rows, dtype=np.float64).reshape(len(rows), len(drv.outputs))
+
+
+def baseline(drv: Driver, label: str, pts=None) -> tuple[Instance, np.ndarray]:
+    inst = drv.instance(label)
+    start(drv, inst)
+    rows = steps(drv, inst, drv.points() if pts is None else pts)
+    return inst, rows
+
+
+def bitwise_diff(a: np.ndarray, b: np.ndarray, drv: Driver, pts, k0: int = 0) -> str:
+    """"" if equal bit for bit, else where they first differ."""
+    a, b = np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        return f"shapes differ: {a.shape} != {b.shape}"
+    d = a.view(np.uint64) != b.view(np.uint64)
+    if not d.any():
+        return ""
+    i, j = np.argwhere(d)[0]
+    return (f"{int(d.sum())} values differ; first {drv.outputs[j].name} at t = {float(pts[k0 + i + 1]):g} s: "
+            f"{a[i, j]!r} != {b[i, j]!r}")
+
+
+def _done(inst: Instance) -> None:
+    if not inst.fatal:
+        inst.terminate()
+    inst.free()
+
+
+def _weak(rows: np.ndarray) -> str:
+    if rows.size and np.all(rows == rows[0]):
+        return "every output is constant over the compared interval: the check cannot see hidden state here"
+    return ""
+
+
+def body(check_id: str):
+    def deco(f):
+        BODIES[check_id] = f
+        return f
+    return deco
+
+
+# --------------------------------------------------------------------------- runs
+
+@body("run.start_values")
+def _run_start_values(drv: Driver, extra: dict) -> Outcome:
+    inst = drv.instance("run")
+    start(drv, inst, fail=Failed)
+    pts = drv.points()
+    rows = steps(drv, inst, pts, fail=Failed)
+    real = [j for j, v in enumerate(drv.outputs) if v.type == "Real"]
+    if real:
+        bad = ~np.isfinite(rows[:, real])
+        if bad.any():
+            i, jj = np.argwhere(bad)[0]
+            v = drv.outputs[real[jj]]
+            raise Failed(f"output {v.name} = {rows[i, real[jj]]!r} at t = {float(pts[i + 1]):g} s although "
+                         f"fmi2DoStep and fmi2GetReal returned fmi2OK ({int(bad.sum())} non-finite values)",
+                         f"fmi2GetReal after fmi2DoStep({float(pts[i]):.9g}, {float(pts[i + 1] - pts[i]):.9g})")
+    st = inst.terminate()
+    if st > WARNING:
+        raise Failed(f"fmi2Terminate after a normal run: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+    inst.free()
+    moved = int(np.sum(np.ptp(rows, axis=0) > 0)) if rows.size else 0
+    return Outcome(PASS, f"{len(pts) - 1} steps from t = {drv.start:g} to {drv.stop:g} s "
+                         f"(h = {drv.h:g} s) all fmi2OK, every output finite; {moved} of {len(drv.outputs)} "
+                         f"outputs change", "fmi2DoStep", note=drv.note)
+
+
+@body("run.stop_time")
+def _run_stop_time(drv: Driver, extra: dict) -> Outcome:
+    inst = drv.instance("stop")
+    start(drv, inst, stop_defined=True)
+    pts = drv.points()
+    steps(drv, inst, pts, k1=len(pts) - 2)
+    steps(drv, inst, pts, k0=len(pts) - 2, fail=Failed, what="the last step, onto the stop time")
+    st = inst.step(drv.stop, drv.h)
+    call = _desc(inst, st)
+    if st <= WARNING:
+        raise Failed(f"a step past stopTime = {drv.stop:g} s (set in fmi2SetupExperiment) was accepted", call)
+    note = "" if st == ERROR else (f"FMI 2.0.4 §2.1.6 says the FMU 'has to return fmi2Error' here; it returned "
+                                   f"{status_name(st)}")
+    inst.free()
+    return Outcome(PASS, f"the last step ended exactly on stopTime = {drv.stop!r} s; one step past it was "
+                         f"refused with {status_name(st)}", call, note=note)
+
+
+# --------------------------------------------------------------------------- instances, reset
+
+@body("instances.two")
+def _instances_two(drv: Driver, extra: dict) -> Outcome:
+    pts = drv.points()
+    solo, ref = baseline(drv, "solo", pts)
+    _done(solo)
+    a, b = drv.instance("A"), drv.instance("B")
+    start(drv, a, fail=Failed)
+    start(drv, b, fail=Failed)
+    ra, rb = [], []
+    for k in range(len(pts) - 1):
+        for inst, rows in ((b, rb), (a, ra)):
+            rows.extend(steps(drv, inst, pts, k, k + 1, fail=Failed, what=f"instance {inst.name} interleaved"))
+    for name, rows in (("A", ra), ("B", rb)):
+        d = bitwise_diff(np.array(rows), ref, drv, pts)
+        if d:
+            raise Failed(f"instance {name}, run interleaved with another instance, differs from a run alone: {d}",
+                         "fmi2DoStep on two instances in turn")
+    _done(a)
+    _done(b)
+    return Outcome(PASS, f"two instances stepped in turn over {len(pts) - 1} steps equal a run alone, bit for bit",
+                   "fmi2Instantiate x 2", note=_weak(ref))
+
+
+@body("reset.rerun")
+def _reset_rerun(drv: Driver, extra: dict) -> Outcome:
+    pts = drv.points()
+    inst, ref = baseline(drv, "reset", pts)
+    half = (len(pts) - 1) // 2
+    for how in ("at the end of a run, without fmi2Terminate", "after half a run and fmi2Terminate"):
+        if how.startswith("after"):
+            st = inst.reset()
+            if st > WARNING:
+                raise Failed(f"fmi2Reset {how}: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+            start(drv, inst, fail=Failed)
+            steps(drv, inst, pts, 0, half, fail=Failed, what="the run after fmi2Reset")
+            st = inst.terminate()
+            if st > WARNING:
+                raise Failed(f"fmi2Terminate after half a run: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+        st = inst.reset()
+        if st > WARNING:
+            raise Failed(f"fmi2Reset {how}: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+        start(drv, inst, fail=Failed)
+        rows = steps(drv, inst, pts, fail=Failed, what="the rerun after fmi2Reset")
+        d = bitwise_diff(rows, ref, drv, pts)
+        if d:
+            raise Failed(f"the rerun after fmi2Reset ({how}) differs from the first run: {d}", "fmi2Reset")
+    _done(inst)
+    return Outcome(PASS, "after fmi2Reset (at the end of a run, and after half a run and fmi2Terminate) the rerun "
+                         "equals the first run, bit for bit", "fmi2Reset", note=_weak(ref))
+
+
+# --------------------------------------------------------------------------- FMU state
+
+def _split(pts) -> int:
+    return max(1, (len(pts) - 1) // 3)
+
+
+@body("state.get_set")
+def _state_get_set(drv: Driver, extra: dict) -> Outcome:
+    pts = drv.points()
+    k1 = _split(pts)
+    inst = drv.instance("state")
+    start(drv, inst)
+    steps(drv, inst, pts, 0, k1)
+    st, s = inst.get_state()
+    if st > WARNING:
+        raise Failed(f"fmi2GetFMUstate at t = {float(pts[k1]):g} s: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+    first = steps(drv, inst, pts, k1)
+    for n in (1, 2):
+        st = inst.set_state(s)
+        if st > WARNING:
+            raise Failed(f"fmi2SetFMUstate (restore #{n}): {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+        again = steps(drv, inst, pts, k1, fail=Failed, what=f"the rerun after restore #{n}")
+        d = bitwise_diff(again, first, drv, pts, k1)
+        if d:
+            raise Failed(f"after fmi2SetFMUstate to the state of t = {float(pts[k1]):g} s (restore #{n}) the rerun "
+                         f"differs: {d}", "fmi2SetFMUstate")
+    st = inst.free_state(s)
+    if st > WARNING:
+        raise Failed(f"fmi2FreeFMUstate: {_desc(inst, st)}", _desc(inst, st))
+    _done(inst)
+    return Outcome(PASS, f"state saved at t = {float(pts[k1]):g} s and restored twice: both reruns to "
+                         f"{drv.stop:g} s equal the first, bit for bit", "fmi2GetFMUstate, fmi2SetFMUstate",
+                   note=_weak(first))
+
+
+@body("state.serialize")
+def _state_serialize(drv: Driver, extra: dict) -> Outcome:
+    pts = drv.points()
+    k1 = _split(pts)
+    inst = drv.instance("ser")
+    start(drv, inst)
+    steps(drv, inst, pts, 0, k1)
+    st, s = inst.get_state()
+    if st > WARNING:
+        raise Failed(f"fmi2GetFMUstate: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+    st, blob = inst.serialize(s)
+    if st > WARNING or not blob:
+        raise Failed(f"serializing the state: {_desc(inst, st)}, {len(blob)} bytes{_log(inst)}", _desc(inst, st))
+    inst.free_state(s)
+    first = steps(drv, inst, pts, k1)
+    other = drv.instance("ser-other")
+    start(drv, other, fail=Failed)
+    for where, target in (("the same instance", inst), ("another instance that never stepped", other)):
+        st, s2 = target.deserialize(blob)
+        if st > WARNING:
+            raise Failed(f"fmi2DeSerializeFMUstate into {where}: {_desc(target, st)}{_log(target)}",
+                         _desc(target, st))
+        st = target.set_state(s2)
+        if st > WARNING:
+            raise Failed(f"fmi2SetFMUstate of the deserialized state in {where}: {_desc(target, st)}{_log(target)}",
+                         _desc(target, st))
+        target.free_state(s2)
+        again = steps(drv, target, pts, k1, fail=Failed, what=f"the rerun in {where}")
+        d = bitwise_diff(again, first, drv, pts, k1)
+        if d:
+            raise Failed(f"after deserializing the state of t = {float(pts[k1]):g} s into {where} the rerun "
+                         f"differs: {d}", "fmi2DeSerializeFMUstate, fmi2SetFMUstate")
+    _done(inst)
+    _done(other)
+    return Outcome(PASS, f"a {len(blob)}-byte serialized state of t = {float(pts[k1]):g} s, restored into the same "
+                         f"and into another instance, reruns bit for bit", "fmi2SerializeFMUstate",
+                   note=_weak(first))
+
+
+# --------------------------------------------------------------------------- steps
+
+@body("steps.variable")
+def _steps_variable(drv: Driver, extra: dict) -> Outcome:
+    """Fixed grids h, h/2, h/4 and a random partition with steps in [h/4, h]:
+    the outputs at the stop time must converge (d2 = |y_h/2 - y_h/4| <= 1.5 d1
+    + atol, d1 = |y_h - y_h/2|) and the partition must agree with the finest
+    grid within 3 d1 + atol: for a method of order p >= 1 its error is at most
+    err(h) <= 2 d1 plus err(h/4) <= d1/2.  atol = 1e-9 (1 + max |y|)."""
+    real = [j for j, v in enumerate(drv.outputs) if v.type == "Real"]
+    finals = {}
+    for div in (1, 2, 4):
+        inst, rows = baseline(drv, f"h{div}", drv.points(drv.h / div))
+        _done(inst)
+        finals[div] = rows[-1, real]
+        if div == 4:
+            scale = 1.0 + np.abs(rows[:, real]).max(axis=0) if rows.size else np.ones(len(real))
+    rng = np.random.default_rng(20261216)
+    w = rng.uniform(0.25, 1.0, int(2.0 * (drv.stop - drv.start) / drv.h) + 4) * drv.h
+    t = drv.start + np.concatenate(([0.0], np.cumsum(w)))
+    pts = t[t < drv.stop - 0.25 * drv.h]
+    pts = np.append(pts, drv.stop)
+    inst = drv.instance("var")
+    start(drv, inst, fail=Failed)
+    rows = steps(drv, inst, pts, fail=Failed, what=f"the partition of {len(pts) - 1} steps of "
+                                                   f"{drv.h / 4:g}..{drv.h:g} s")
+    _done(inst)
+    y1, y2, y4, yv = finals[1], finals[2], finals[4], rows[-1, real]
+    atol = 1e-9 * scale
+    d1, d2, dv = np.abs(y1 - y2), np.abs(y2 - y4), np.abs(yv - y4)
+    names = [drv.outputs[j].name for j in real]
+    for j, n in enumerate(names):
+        if not d2[j] <= 1.5 * d1[j] + atol[j]:
+            raise Failed(f"{n} at t = {drv.stop:g} s does not converge as the step shrinks: h {y1[j]!r}, h/2 {y2[j]!r},"
+                         f" h/4 {y4[j]!r} (the FMU may not use communicationStepSize)", "fmi2DoStep(t, h/2)")
+        if not dv[j] <= 3.0 * d1[j] + atol[j]:
+            raise Failed(f"{n} at t = {drv.stop:g} s after {len(pts) - 1} variable steps is {yv[j]!r}, but {y4[j]!r} "
+                         f"with steps of h/4 (allowed deviation {3 * d1[j] + atol[j]:.3g}, from the step "
+                         f"sensitivity |y_h - y_h/2| = {d1[j]:.3g})", "fmi2DoStep with varying step sizes")
+    worst = float(np.max(dv / (3 * d1 + atol))) if len(real) else 0.0
+    return Outcome(PASS, f"{len(pts) - 1} steps of {drv.h / 4:g}..{drv.h:g} s agree at t = {drv.stop:g} s with steps "
+                         f"of h/4 within the bound from the step sensitivity (worst ratio {worst:.2f})",
+                   "fmi2DoStep with varying step sizes", details={"worst_ratio": worst})
+
+
+# --------------------------------------------------------------------------- structure
+
+def _perturbed(v, x: float):
+    if v.type == "Boolean":
+        return not bool(x)
+    if v.type in ("Integer", "Enumeration"):
+        return int(x) + 1
+    return x + 0.01 * (1.0 + abs(x))
+
+
+@body("structure.feedthrough")
+def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
+    """After one step, set each input alone to a perturbed value and read the
+    outputs without a doStep: an output that moves at once depends directly on
+    that input, so ModelStructure must list it."""
+    md = drv.model.md
+    deps = {}
+    for u in md.outputs:
+        deps[u.variable.name] = None if u.dependencies is None else {d.name for d in u.dependencies}
+    pts = drv.points()
+    inst = drv.instance("probe")
+    start(drv, inst)
+    steps(drv, inst, pts, 0, 1)
+    st, base = inst.get(drv.outputs)
+    st2, base2 = inst.get(drv.outputs)
+    if max(st, st2) > WARNING:
+        raise Prereq(f"reading the outputs after a step: {_desc(inst, max(st, st2))}")
+    base = np.array(base)
+    if bitwise_diff(np.array([base2]), np.array([base]), drv, pts):
+        return Outcome(SKIPPED, "two reads of the outputs without a call in between differ: cannot probe", inst.last)
+    undeclared, seen, over = [], {}, []
+    for v in drv.model.inputs:
+        st, (x,) = inst.get([v])
+        if st > WARNING:
+            raise Failed(f"reading input {v.name} in step mode: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+        st = inst.set({v.name: _perturbed(v, x)})
+        if st > WARNING:
+            raise Failed(f"setting input {v.name} in step mode: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+        call = inst.last
+        st, now = inst.get(drv.outputs)
+        if st > WARNING:
+            raise Failed(f"reading the outputs after setting input {v.name} (legal in FMI 2.0 step mode): "
+                         f"{_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+        now = np.array(now)
+        moved = [o.name for o, a, b in zip(drv.outputs, now, base) if np.float64(a).tobytes() != np.float64(b).tobytes()]
+        seen[v.name] = moved
+        for o in moved:
+            if deps.get(o) is not None and v.name not in deps[o]:
+                undeclared.append(f"{o} moved when {v.name} was set ({call}) but its dependencies are "
+                                  f"{sorted(deps[o]) or 'empty'}")
+        st = inst.set({v.name: x})
+        if st > WARNING:
+            raise Failed(f"restoring input {v.name}: {_desc(inst, st)}", _desc(inst, st))
+    for o, d in deps.items():
+        for i in sorted(d or ()):
+            if o not in seen.get(i, [o]):
+                over.append(f"{o} on {i}")
+    _done(inst)
+    if undeclared:
+        raise Failed("; ".join(undeclared[:5]) + (f"; and {len(undeclared) - 5} more" if len(undeclared) > 5 else ""),
+                     "fmi2SetReal then fmi2GetReal without fmi2DoStep")
+    n_moved = sum(1 for m in seen.values() if m)
+    note = (f"{len(over)} declared dependencies were not observed without a doStep (allowed: a declaration may "
+            f"over-approximate), e.g. {over[:3]}") if over else ""
+    return Outcome(PASS, f"{len(seen)} inputs perturbed one at a time in step mode; {n_moved} moved outputs at once, "
+                         f"each listed in the output's dependencies", "fmi2SetXXX then fmi2GetXXX", note=note,
+                   details={"moved": seen})
+
+
+# --------------------------------------------------------------------------- robustness, memory
+
+def _stdout_emit(tag: str, payload: dict) -> None:
+    import json
+
+    sys.stdout.write(f"@@{tag}@@" + json.dumps(payload) + "\n")
+    sys.stdout.flush()
+
+
+#: how a body streams partial results to the parent (set by :func:`.child.entry`).
+EMIT: Callable[[str, dict], None] = _stdout_emit
+
+
+def _emit(tag: str, payload: dict) -> None:
+    EMIT(tag, payload)
+
+
+def nonfinite_cases(model: Model) -> list[tuple[str, float]]:
+    return [(v.name, x) for v in model.inputs if v.type == "Real" for x in (math.nan, math.inf, -math.inf)]
+
+
+@body("robust.nonfinite_inputs")
+def _robust_nonfinite(drv: Driver, extra: dict) -> Outcome:
+    """Each case (input, NaN/inf/-inf) in a fresh instance: set it after one
+    step, step again; any status is an answer, a crash is not.  Resumable: a
+    fatal ends this child (nothing more may be called) and the parent starts
+    another at the next case."""
+    cases = nonfinite_cases(drv.model)
+    pts = drv.points()
+    for k in range(int(extra.get("first_case", 0)), len(cases)):
+        name, bad = cases[k]
+        drv.trace.write(f"case {k}: start")
+        inst = drv.instance(f"nan{k}")
+        start(drv, inst)
+        steps(drv, inst, pts, 0, 1)
+        drv.trace.write(f"case {k}: set")
+        st_set = inst.set({name: bad})
+        rec = {"case": k, "input": name, "value": repr(bad), "set": st_set, "step": None, "finite": None}
+        if st_set <= WARNING:
+            rec["step"] = st = inst.step(float(pts[1]), float(pts[min(2, len(pts) - 1)] - pts[1]) or drv.h)
+            if st <= WARNING:
+                sg, y = inst.get(drv.outputs)
+                rec["finite"] = bool(np.all(np.isfinite(y))) if sg <= WARNING else None
+        rec["log"] = inst.log_tail(1)
+        _emit("CASE", rec)
+        if inst.fatal:
+            return Outcome(SKIPPED, "resume", details={"resume_at": k + 1})
+        inst.free()
+    return Outcome(PASS, "", details={"resume_at": len(cases)})
+
+
+def _rss() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+@body("memory.lifecycles")
+def _memory_lifecycles(drv: Driver, extra: dict) -> Outcome:
+    if not os.path.exists("/proc/self/statm"):
+        return Outcome(SKIPPED, "resident memory is measured from /proc/self/statm (Linux only)")
+    import gc
+
+    opts = drv.options
+    pts = drv.points()[:51]
+
+    def cycle(k):
+        inst = drv.instance(f"life{k}")
+        start(drv, inst)
+        steps(drv, inst, pts)
+        st = inst.terminate()
+        if st > WARNING:
+            raise Prereq(f"fmi2Terminate: {_desc(inst, st)}")
+        inst.free()
+
+    for k in range(opts.warmup):
+        cycle(k)
+    gc.collect()
+    r0 = _rss()
+    samples = []
+    for k in range(opts.lifecycles):
+        cycle(opts.warmup + k)
+        samples.append(_rss() - r0)
+    gc.collect()
+    growth = (_rss() - r0) / 1024.0
+    per = growth / max(1, opts.lifecycles)
+    details = {"lifecycles": opts.lifecycles, "steps_each": len(pts) - 1, "growth_kb": round(growth, 1),
+               "kb_per_lifecycle": round(per, 2)}
+    text = (f"resident memory grew by {growth:.0f} kB over {opts.lifecycles} lifecycles (instantiate, initialize, "
+            f"{len(pts) - 1} steps, terminate, free) after {opts.warmup} warm-up ones: {per:.1f} kB each")
+    if per > opts.memory_kb_per_lifecycle:
+        return Outcome(FAIL, text + f", above the bound of {opts.memory_kb_per_lifecycle:g} kB",
+                       "fmi2FreeInstance", details=details)
+    return Outcome(PASS, text + f" (bound {opts.memory_kb_per_lifecycle:g} kB)", "fmi2FreeInstance",
+                   details=details)
+
+
+# --------------------------------------------------------------------------- cross-check
+
+def ref_opt_path(ref: str) -> str:
+    return ref[:-len("_ref.csv")] + "_ref.opt" if ref.endswith("_ref.csv") else os.path.splitext(ref)[0] + ".opt"
+
+
+@body("crosscheck.reference")
+def _crosscheck(drv: Driver, extra: dict) -> Outcome:
+    from fmpy.util import read_csv, read_ref_opt_file, validate_signal
+
+    ref_path = drv.options.ref
+    ref = read_csv(ref_path)
+    opt_path = ref_opt_path(ref_path)
+    if os.path.exists(opt_path):
+        o = read_ref_opt_file(opt_path)
+        t0, t1, h, tol = o["StartTime"], o["StopTime"], o["StepSize"], o["RelTol"]
+        src = os.path.basename(opt_path)
+    else:
+        t0, t1, h, tol, src = drv.start, drv.stop, drv.h, None, "the experiment (no _ref.opt beside the reference)"
+    names = list(ref.dtype.names[1:])
+    unknown = [n for n in names if n not in drv.vars]
+    if unknown:
+        raise Failed(f"{os.path.basename(ref_path)}: columns {unknown} are not variables of {drv.model.name}")
+    variables = [drv.vars[n] for n in names]
+    pts = np.array(grid_from(t0, t1, h))
+    inst = drv.instance("xcheck")
+    drv.start = t0
+    start(drv, inst, tol=tol, t0=t0, fail=Failed)
+    st, row0 = inst.get(variables)
+    rows = [row0]
+    for k in range(len(pts) - 1):
+        if drv.signal:
+            inst.set(drv.inputs_at(float(pts[k])))
+        st = inst.step(float(pts[k]), float(pts[k + 1] - pts[k]))
+        if st > WARNING:
+            raise Failed(f"the cross-check run: {_desc(inst, st)} at t = {float(pts[k]):g} s{_log(inst)}",
+                         _desc(inst, st))
+        st, row = inst.get(variables)
+        rows.append(row)
+    _done(inst)
+    res = np.array(rows)
+    bad = []
+    for j, n in enumerate(names):
+        y_ref = np.asarray(ref[n], dtype=float)
+        _, _, _, outliers = validate_signal(t=pts, y=res[:, j], t_ref=np.asarray(ref[ref.dtype.names[0]], float),
+                                            y_ref=y_ref)
+        if np.sum(outliers):
+            bad.append(f"{n}: {int(np.sum(outliers))} of {len(outliers)} samples outside the band")
+    if bad:
+        raise Failed("the rerun leaves the reference's epsilon band (fmpy.util.validate_signal): " + "; ".join(bad[:6]),
+                     "fmi2DoStep (cross-check run)")
+    return Outcome(PASS, f"{len(names)} signals of {os.path.basename(ref_path)} reproduced within fmpy's epsilon "
+                         f"band over [{t0:g}, {t1:g}] s at {h:g} s (settings from {src})", "fmi2DoStep (cross-check run)")
+
+
+def grid_from(t0: float, t1: float, h: float):
+    from .driver import grid
+
+    return grid(t0, t1, h, True)
+
+
+# --------------------------------------------------------------------------- registration
+
+def _flag(name: str, what: str):
+    return lambda m, o: None if m.flags.get(name) else f"{name} is false: the FMU does not claim {what}"
+
+
+register(Check("run.start_values", "standalone run with start values: fmi2OK and finite outputs",
+               "FMI 2.0.4 §2.1.3 status codes, §4.2.2 fmi2DoStep"))
+register(Check("run.stop_time", "the stop time is hit exactly, a step past it is refused",
+               "FMI 2.0.4 §2.1.6 fmi2SetupExperiment (stopTimeDefined)"))
+register(Check("instances.two", "two instances in one process, stepped in turn, equal a run alone bit for bit",
+               "FMI 2.0.4 §4.3.1 canBeInstantiatedOnlyOncePerProcess",
+               applies=lambda m, o: "canBeInstantiatedOnlyOncePerProcess is true"
+               if m.flags.get("canBeInstantiatedOnlyOncePerProcess") else None))
+register(Check("reset.rerun", "fmi2Reset and a rerun equal the first run bit for bit",
+               "FMI 2.0.4 §2.1.6 fmi2Reset"))
+register(Check("state.get_set", "fmi2GetFMUstate / fmi2SetFMUstate round trip, bit for bit",
+               "FMI 2.0.4 §2.1.8 FMU state (canGetAndSetFMUstate)",
+               applies=_flag("canGetAndSetFMUstate", "FMU state get/set")))
+register(Check("state.serialize", "serialized FMU state round trip into the same and another instance",
+               "FMI 2.0.4 §2.1.8 FMU state serialization (canSerializeFMUstate)",
+               applies=_flag("canSerializeFMUstate", "state serialization")))
+register(Check("steps.variable", "variable communication steps agree with fixed steps",
+               "FMI 2.0.4 §4.3.1 canHandleVariableCommunicationStepSize, §4.2.2 fmi2DoStep",
+               applies=_flag("canHandleVariableCommunicationStepSize", "variable communication steps")))
+register(Check("structure.feedthrough", "ModelStructure dependencies honest: outputs that respond to an input "
+               "without doStep declare it", "FMI 2.0.4 §2.2.8 ModelStructure/Outputs dependencies",
+               applies=lambda m, o: None if m.inputs and m.outputs else "no inputs or no outputs"))
+register(Check("robust.nonfinite_inputs", "NaN and +-inf inputs give a status, not a crash",
+               "FMI 2.0.4 §2.1.3 status codes (fmi2Discard / fmi2Error for invalid values)",
+               applies=lambda m, o: None if any(v.type == "Real" for v in m.inputs) else "no Real inputs"))
+register(Check("memory.lifecycles", "bounded memory over repeated lifecycles",
+               "FMI 2.0.4 §2.1.5 fmi2FreeInstance releases all memory"))
+register(Check("crosscheck.reference", "the FMI cross-check: rerun with _in.csv matches _ref.csv",
+               "FMI Cross-Check rules (modelica/fmi-cross-check: _in.csv, _ref.csv, _ref.opt)",
+               missing_option=lambda m, o: None if o.ref else "no --ref given"))

@@ -1,0 +1,354 @@
+"""Parent side: run the checklist on FMUs, dynamic checks in child processes.
+
+Each dynamic check is one ``python -m cosim.engine.check.child`` process
+(``sys.executable``), with a wall-clock timeout.  What the parent makes of
+the child's end:
+
+- a result line: the check's outcome (whatever the exit status afterwards);
+- no result and a negative return code: the FMU crashed the process; the
+  check fails naming the signal (``SIGSEGV``) and the FMI call in progress
+  (read from the memory-mapped trace);
+- no result and a positive return code: the process died (e.g. an abort in
+  Python); the check fails with the stderr tail;
+- no answer within the timeout: the child is killed and the check fails,
+  naming the call in progress.
+
+``robust.nonfinite_inputs`` is resumable: after a fatal or a crash on one
+case, a new child continues with the next case, so every case is answered.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+from . import dynamic, sequence, static  # noqa: F401  (register the checks)
+from .driver import read_trace, status_name
+from .model import FmuUnreadable, Model, Options, read_model
+from .registry import FAIL, NA, PASS, SKIPPED, Check, Outcome, select
+
+__all__ = ["FmuReport", "Report", "check_fmus", "run_child", "OptionsError"]
+
+
+class OptionsError(ValueError):
+    """The options do not fit the FMU (e.g. an --inputs column that is no input)."""
+
+
+@dataclass
+class FmuReport:
+    """The checklist's outcomes on one FMU (``error`` set if it cannot be read)."""
+
+    fmu: str
+    model: str = ""
+    error: str = ""
+    experiment: dict = field(default_factory=dict)
+    flags: dict = field(default_factory=dict)
+    results: list[tuple[Check, Outcome]] = field(default_factory=list)
+
+    @property
+    def readable(self) -> bool:
+        return not self.error
+
+    def status_of(self, check_id: str) -> str:
+        return next(o.status for c, o in self.results if c.id == check_id)
+
+    def failed(self) -> list[str]:
+        return [c.id for c, o in self.results if o.status == FAIL]
+
+    def to_json(self) -> dict:
+        return {"fmu": self.fmu, "model": self.model, "readable": self.readable, "error": self.error,
+                "experiment": self.experiment, "flags": self.flags,
+                "checks": [{"id": c.id, "title": c.title, "clause": c.clause, **o.to_json()}
+                           for c, o in self.results]}
+
+
+@dataclass
+class Report:
+    fmus: list[FmuReport]
+    options: Options
+    seconds: float = 0.0
+
+    @property
+    def exit_status(self) -> int:
+        """0 if every check passed (or was skipped / n/a), 1 if one failed, 2 if an FMU cannot be read."""
+        if any(not f.readable for f in self.fmus):
+            return 2
+        return 1 if any(f.failed() for f in self.fmus) else 0
+
+    def to_json(self) -> dict:
+        import fmpy
+
+        counts = {s: sum(1 for f in self.fmus for _, o in f.results if o.status == s)
+                  for s in (PASS, FAIL, SKIPPED, NA)}
+        return {"checker": {"tool": "cosim.engine.check", "fmpy": fmpy.__version__, "python": sys.version.split()[0]},
+                "options": self.options.to_json(), "exit_status": self.exit_status, "counts": counts,
+                "seconds": round(self.seconds, 2), "fmus": [f.to_json() for f in self.fmus]}
+
+
+# --------------------------------------------------------------------------- children
+
+def _signal_name(rc: int) -> str:
+    try:
+        return signal.Signals(-rc).name
+    except ValueError:
+        return f"signal {-rc}"
+
+
+class _Server:
+    """One :mod:`.server` process (a fork server), used by one worker thread."""
+
+    def __init__(self):
+        import subprocess
+
+        self.p = subprocess.Popen([sys.executable, "-m", "cosim.engine.check.server"], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, text=True, bufsize=1)
+
+    def run(self, req: dict) -> dict:
+        self.p.stdin.write(json.dumps(req) + "\n")
+        self.p.stdin.flush()
+        line = self.p.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the check server exited with {self.p.wait()}")
+        return json.loads(line)
+
+    def close(self) -> None:
+        try:
+            self.p.stdin.close()
+            self.p.wait(10)
+        except Exception:  # pragma: no cover - best effort
+            self.p.kill()
+
+
+_LOCAL = threading.local()
+_SERVERS: list[_Server] = []
+_LOCK = threading.Lock()
+
+
+def _server() -> _Server:
+    s = getattr(_LOCAL, "server", None)
+    if s is None or s.p.poll() is not None:
+        s = _LOCAL.server = _Server()
+        with _LOCK:
+            _SERVERS.append(s)
+    return s
+
+
+def close_servers() -> None:
+    """End the fork servers this process started."""
+    with _LOCK:
+        while _SERVERS:
+            _SERVERS.pop().close()
+    _LOCAL.__dict__.clear()
+
+
+def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] = None,
+              ) -> tuple[Outcome, list[dict], bool]:
+    """Run one dynamic check in a child; ``(outcome, streamed cases, answered)``.
+
+    ``answered`` is False when the child crashed, died or timed out (the
+    outcome then says so).
+    """
+    files = []
+    for what in ("trace", "stderr", "result"):
+        fd, f = tempfile.mkstemp(prefix=f"fmucheck-{what}-")
+        os.close(fd)
+        files.append(f)
+    trace, errfile, resfile = files
+    req = {"id": check_id, "fmu": str(model.path), "unzip": str(model.unzip_dir), "options": opts.to_json(),
+           "trace": trace, "stderr": errfile, "result": resfile, "extra": extra or {}, "timeout": opts.timeout}
+    t0 = time.perf_counter()
+    try:
+        ans = _server().run(req)
+    except (RuntimeError, OSError, ValueError) as exc:
+        ans = {"rc": None, "timed_out": False, "server": str(exc)}
+    last = read_trace(trace)
+    result, cases = None, []
+    try:
+        err = Path(errfile).read_text(errors="replace")
+        for line in Path(resfile).read_text(encoding="utf-8").splitlines():
+            try:
+                d = json.loads(line)
+            except ValueError:
+                continue                       # a line cut by a crash
+            if d["tag"] == "result":
+                result = d["payload"]
+            else:
+                cases.append(d["payload"])
+    except OSError:
+        err = ""
+    for f in files:
+        try:
+            os.unlink(f)
+        except OSError:
+            pass
+    seconds = time.perf_counter() - t0
+    if result is not None:
+        o = Outcome.from_json(result)
+        o.seconds = seconds
+        return o, cases, True
+    tail = " | ".join(err.strip().splitlines()[-4:])[-600:]
+    rc = ans.get("rc")
+    if ans.get("timed_out"):
+        o = Outcome(FAIL, f"no answer within {opts.timeout:g} s (killed); the call in progress: {last}", last)
+    elif rc is not None and rc < 0:
+        o = Outcome(FAIL, f"the FMU crashed the process with {_signal_name(rc)} during {last}"
+                          + (f"; stderr: {tail}" if tail else ""), last)
+    elif rc is None:
+        o = Outcome(FAIL, f"checker error (please report): {ans.get('server')}")
+    else:
+        o = Outcome(FAIL, f"the process exited with status {rc} without a result, during {last}"
+                          + (f"; stderr: {tail}" if tail else ""), last)
+    o.seconds = seconds
+    return o, cases, False
+
+
+def _nonfinite(model: Model, opts: Options) -> Outcome:
+    cases = dynamic.nonfinite_cases(model)
+    done: dict[int, dict] = {}
+    crashes: list[str] = []
+    first, t0 = 0, time.perf_counter()
+    while first < len(cases):
+        o, streamed, answered = run_child("robust.nonfinite_inputs", model, opts, {"first_case": first})
+        for c in streamed:
+            done[c["case"]] = c
+        if answered:
+            if o.status in (FAIL,) or (o.status == SKIPPED and o.evidence != "resume"):
+                o.seconds = time.perf_counter() - t0
+                return o                                   # the baseline failed, or a checker error
+            first = int(o.details.get("resume_at", len(cases)))
+            continue
+        k = max(done) + 1 if done else first
+        trace = o.call
+        if trace.startswith("case "):
+            k = int(trace.split(":")[0].split()[1])
+        name, bad = cases[k] if k < len(cases) else ("?", float("nan"))
+        crashes.append(f"{name} = {bad!r}: {o.evidence}")
+        done[k] = {"case": k, "input": name, "value": repr(bad), "crash": o.evidence}
+        first = k + 1
+    seconds = time.perf_counter() - t0
+    by = {}
+    for c in done.values():
+        if "crash" in c:
+            key = "crash"
+        elif c["set"] > 1:
+            key = f"refused by fmi2SetReal ({status_name(c['set'])})"
+        else:
+            key = f"fmi2DoStep -> {status_name(c['step'])}"
+        by[key] = by.get(key, 0) + 1
+    summary = ", ".join(f"{n} {k}" for k, n in sorted(by.items()))
+    propagated = sorted({c["input"] for c in done.values() if c.get("finite") is False})
+    note = (f"accepted with fmi2OK and non-finite outputs for inputs {propagated[:5]}" if propagated else "")
+    details = {"cases": [done[k] for k in sorted(done)]}
+    if crashes:
+        return Outcome(FAIL, f"{len(crashes)} of {len(cases)} cases crashed the process: " + "; ".join(crashes[:3]),
+                       crashes[0].split(" during ")[-1] if " during " in crashes[0] else "",
+                       note=note, details=details, seconds=seconds)
+    return Outcome(PASS, f"{len(cases)} cases (each Real input = nan, inf, -inf after one step): {summary}; "
+                         f"no crash", "fmi2SetReal, fmi2DoStep", note=note, details=details, seconds=seconds)
+
+
+def _run_one(check: Check, model: Model, opts: Options) -> Outcome:
+    reason = check.applies(model, opts)
+    if reason:
+        return Outcome(NA, reason)
+    missing = check.missing_option(model, opts)
+    if missing:
+        return Outcome(SKIPPED, missing)
+    if check.static is not None:
+        t0 = time.perf_counter()
+        try:
+            o = check.static(model, opts)
+        except Exception as exc:  # a static check reads XML only: report, never die
+            o = Outcome(FAIL, f"checker error (please report): {type(exc).__name__}: {exc}")
+        o.seconds = time.perf_counter() - t0
+        return o
+    if check.id == "robust.nonfinite_inputs":
+        return _nonfinite(model, opts)
+    return run_child(check.id, model, opts)[0]
+
+
+def _validate_options(model: Model, opts: Options) -> None:
+    if opts.inputs:
+        from .driver import InputSignal
+
+        try:
+            InputSignal(model, opts.inputs)
+        except (OSError, ValueError) as exc:
+            raise OptionsError(f"--inputs {opts.inputs}: {exc}") from exc
+    if opts.ref and not Path(opts.ref).is_file():
+        raise OptionsError(f"--ref {opts.ref}: no such file")
+
+
+def check_fmus(paths: list[str | Path], opts: Options = Options(), only: Optional[list[str]] = None,
+               progress: Optional[Callable[[str, Check, Outcome], None]] = None) -> Report:
+    """Run the checklist on each FMU.
+
+    Parameters
+    ----------
+    paths
+        The ``.fmu`` files.
+    opts
+        Experiment, inputs, reference, timeouts (:class:`.model.Options`).
+    only
+        Check ids or groups to run (default: all).
+    progress
+        Called as ``progress(fmu, check, outcome)`` after each check.
+
+    Returns
+    -------
+    Report
+        Per FMU, the outcomes sorted by check id; ``report.exit_status`` is
+        0, 1 or 2.
+
+    Raises
+    ------
+    ValueError
+        ``only`` names an unknown check.
+    OptionsError
+        ``--inputs`` or ``--ref`` do not fit an FMU.
+    """
+    t0 = time.perf_counter()
+    checks = select(only)
+    reports, jobs = [], []
+    tmp = Path(tempfile.mkdtemp(prefix="fmucheck-"))
+    for k, p in enumerate(paths):
+        rep = FmuReport(str(p))
+        reports.append(rep)
+        try:
+            model = read_model(p, tmp / f"{k}-{Path(p).stem}")
+            start, stop, step, note = model.experiment(opts)
+        except FmuUnreadable as exc:
+            rep.error = str(exc)
+            continue
+        _validate_options(model, opts)
+        rep.model = model.name
+        rep.flags = model.flags
+        rep.experiment = {"start": start, "stop": stop, "step": step, "note": note}
+        rep.results = [(c, None) for c in checks]
+        jobs += [(rep, i, c, model) for i, c in enumerate(checks)]
+
+    def work(job):
+        rep, i, c, model = job
+        o = _run_one(c, model, opts)
+        rep.results[i] = (c, o)
+        if progress:
+            progress(rep.fmu, c, o)
+
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, opts.jobs)) as pool:
+            list(pool.map(work, jobs))
+    finally:
+        close_servers()
+    import shutil
+
+    shutil.rmtree(tmp, ignore_errors=True)
+    return Report(reports, opts, time.perf_counter() - t0)

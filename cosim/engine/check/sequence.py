@@ -1,0 +1,199 @@
+"""Calls out of order (FMI 2.0.4 §4.2.4, state machine of the calling
+sequence from master to slave), each case a check of its own, each run in its
+own child process.
+
+An illegal call passes when it is *refused*: a status of fmi2Discard,
+fmi2Error or fmi2Fatal, and the process survives it (and, unless the status
+was fatal, a following ``fmi2FreeInstance`` too).  A status of fmi2OK or
+fmi2Warning means the FMU accepted a call the standard does not allow in that
+state: the check fails.  The note records a status other than fmi2Error
+(fmi2Discard is meant for fmi2DoStep, §2.1.3; fmi2Fatal leaves the instance,
+and every other instance of the FMU, unusable).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from .driver import DISCARD, ERROR, FATAL, WARNING, Driver, Instance, status_name
+from .dynamic import BODIES, Failed, Prereq, _desc, _log, start, steps
+from .registry import PASS, Check, Outcome, register
+
+__all__ = ["CASES"]
+
+STATE_MACHINE = "FMI 2.0.4 §4.2.4 state machine of the calling sequence"
+DO_STEP = "FMI 2.0.4 §4.2.2 fmi2DoStep"
+
+
+def _refused(inst: Instance, st: int, what: str) -> Outcome:
+    call = _desc(inst, st)
+    if st <= WARNING:
+        raise Failed(f"{what} was accepted with {status_name(st)}", call)
+    note = ""
+    if st == FATAL:
+        note = "refused with fmi2Fatal: the instance (and every instance of this FMU) is unusable afterwards; " \
+               "fmi2Error would let the master free or reset it"
+    elif st == DISCARD and not inst.last.startswith("fmi2DoStep"):
+        note = "fmi2Discard is defined for fmi2DoStep only (§2.1.3); fmi2Error is the status for this call"
+    log = inst.log_tail(1)
+    inst.free()
+    return Outcome(PASS, f"{what}: refused with {status_name(st)}" + (f"; logged: {log[0][:200]}" if log else ""),
+                   call, note=note)
+
+
+def _instantiated(drv: Driver) -> Instance:
+    return drv.instance("seq")
+
+
+def _stepping(drv: Driver) -> Instance:
+    inst = drv.instance("seq")
+    start(drv, inst)
+    steps(drv, inst, drv.points(), 0, 1)
+    return inst
+
+
+def _c_dostep_before_init(drv):
+    inst = _instantiated(drv)
+    return _refused(inst, inst.step(drv.start, drv.h), "fmi2DoStep right after fmi2Instantiate")
+
+
+def _c_dostep_in_init(drv):
+    inst = _instantiated(drv)
+    for f in (lambda: inst.setup(drv.start), inst.enter):
+        st = f()
+        if st > WARNING:
+            raise Prereq(f"{_desc(inst, st)}{_log(inst)}")
+    return _refused(inst, inst.step(drv.start, drv.h), "fmi2DoStep in initialization mode")
+
+
+def _c_dostep_after_terminate(drv):
+    inst = _stepping(drv)
+    st = inst.terminate()
+    if st > WARNING:
+        raise Prereq(f"fmi2Terminate after a step: {_desc(inst, st)}{_log(inst)}")
+    return _refused(inst, inst.step(drv.start + drv.h, drv.h), "fmi2DoStep after fmi2Terminate")
+
+
+def _c_enter_twice(drv):
+    inst = _instantiated(drv)
+    for f in (lambda: inst.setup(drv.start), inst.enter):
+        st = f()
+        if st > WARNING:
+            raise Prereq(f"{_desc(inst, st)}{_log(inst)}")
+    return _refused(inst, inst.enter(), "a second fmi2EnterInitializationMode")
+
+
+def _c_exit_before_enter(drv):
+    inst = _instantiated(drv)
+    st = inst.setup(drv.start)
+    if st > WARNING:
+        raise Prereq(f"{_desc(inst, st)}{_log(inst)}")
+    return _refused(inst, inst.exit(), "fmi2ExitInitializationMode before fmi2EnterInitializationMode")
+
+
+def _c_setup_after_init(drv):
+    inst = _stepping(drv)
+    return _refused(inst, inst.setup(drv.start), "fmi2SetupExperiment in step mode")
+
+
+def _c_terminate_before_init(drv):
+    inst = _instantiated(drv)
+    return _refused(inst, inst.terminate(), "fmi2Terminate right after fmi2Instantiate")
+
+
+def _c_set_output(drv):
+    v = drv.outputs[0]
+    inst = _stepping(drv)
+    st, (x,) = inst.get([v])
+    value = (not bool(x)) if v.type == "Boolean" else (int(x) + 1 if v.type != "Real" else x + 1.0)
+    return _refused(inst, inst.set({v.name: value}), f"setting output {v.name} in step mode")
+
+
+def _fixed_parameter(model):
+    return next((v for v in model.variables("parameter") if v.variability == "fixed"
+                 and v.type in ("Real", "Integer", "Boolean")), None)
+
+
+def _c_set_fixed_parameter(drv):
+    v = _fixed_parameter(drv.model)
+    inst = _stepping(drv)
+    st, (x,) = inst.get([v])
+    value = (not bool(x)) if v.type == "Boolean" else (int(x) + 1 if v.type != "Real" else x + 1.0)
+    return _refused(inst, inst.set({v.name: value}), f"setting fixed parameter {v.name} in step mode")
+
+
+def _c_time_ahead(drv):
+    inst = _stepping(drv)
+    t = drv.start + drv.h
+    return _refused(inst, inst.step(t + 5 * drv.h, drv.h),
+                    f"fmi2DoStep at {t + 5 * drv.h:g} s where the last step ended at {t:g} s")
+
+
+def _c_time_back(drv):
+    inst = _stepping(drv)
+    return _refused(inst, inst.step(drv.start, drv.h),
+                    f"fmi2DoStep again from {drv.start:g} s where the last step ended at {drv.start + drv.h:g} s")
+
+
+def _h_case(value: float, label: str):
+    def f(drv):
+        inst = _stepping(drv)
+        return _refused(inst, inst.step(drv.start + drv.h, value), f"fmi2DoStep with communicationStepSize = {label}")
+    return f
+
+
+def _c_unknown_vr(drv):
+    inst = _stepping(drv)
+    vr = max(v.valueReference for v in drv.model.md.modelVariables) + 1000
+    import ctypes
+
+    buf = (ctypes.c_double * 1)()
+    st = inst.call("fmi2GetReal", (ctypes.c_uint * 1)(vr), 1, buf, show=f"vr={vr} (not in the model)")
+    return _refused(inst, st, f"fmi2GetReal of value reference {vr}, which the model does not define")
+
+
+def _has_outputs(m, o):
+    return None if m.outputs else "no outputs"
+
+
+#: id -> (title, clause, body, applies)
+CASES: dict[str, tuple[str, str, Callable, Callable]] = {
+    "sequence.dostep_before_init": ("fmi2DoStep before initialization is refused", STATE_MACHINE,
+                                    _c_dostep_before_init, lambda m, o: None),
+    "sequence.dostep_in_init_mode": ("fmi2DoStep in initialization mode is refused", STATE_MACHINE,
+                                     _c_dostep_in_init, lambda m, o: None),
+    "sequence.dostep_after_terminate": ("fmi2DoStep after fmi2Terminate is refused", STATE_MACHINE,
+                                        _c_dostep_after_terminate, lambda m, o: None),
+    "sequence.enter_init_twice": ("a second fmi2EnterInitializationMode is refused", STATE_MACHINE,
+                                  _c_enter_twice, lambda m, o: None),
+    "sequence.exit_init_before_enter": ("fmi2ExitInitializationMode before enter is refused", STATE_MACHINE,
+                                        _c_exit_before_enter, lambda m, o: None),
+    "sequence.setup_after_init": ("fmi2SetupExperiment in step mode is refused", STATE_MACHINE,
+                                  _c_setup_after_init, lambda m, o: None),
+    "sequence.terminate_before_init": ("fmi2Terminate before initialization is refused", STATE_MACHINE,
+                                       _c_terminate_before_init, lambda m, o: None),
+    "sequence.set_output": ("setting an output is refused", "FMI 2.0.4 §2.2.7 causality (fmi2SetXXX on "
+                            "inputs and parameters only), §4.2.4", _c_set_output, _has_outputs),
+    "sequence.set_fixed_parameter": ("setting a fixed parameter in step mode is refused",
+                                     "FMI 2.0.4 §2.2.7 variability=fixed, §4.2.4", _c_set_fixed_parameter,
+                                     lambda m, o: None if _fixed_parameter(m) else "no fixed parameter"),
+    "sequence.dostep_time_ahead": ("fmi2DoStep at a communication point ahead of the FMU's time is refused",
+                                   DO_STEP + " (tc_i+1 = tc_i + hc_i)", _c_time_ahead, lambda m, o: None),
+    "sequence.dostep_time_back": ("fmi2DoStep from a communication point already passed is refused",
+                                  DO_STEP + " (tc_i+1 = tc_i + hc_i; going back needs fmi2SetFMUstate)",
+                                  _c_time_back, lambda m, o: None),
+    "sequence.dostep_h_zero": ("fmi2DoStep with h = 0 is refused", DO_STEP + " (hc_i > 0)", _h_case(0.0, "0"),
+                               lambda m, o: None),
+    "sequence.dostep_h_negative": ("fmi2DoStep with h < 0 is refused", DO_STEP + " (hc_i > 0)",
+                                   _h_case(-0.01, "-0.01"), lambda m, o: None),
+    "sequence.dostep_h_nonfinite": ("fmi2DoStep with h = inf is refused", DO_STEP + " (hc_i > 0, finite)",
+                                    _h_case(math.inf, "inf"), lambda m, o: None),
+    "sequence.unknown_value_reference": ("fmi2GetReal of an undefined value reference is refused",
+                                         "FMI 2.0.4 §2.1.7 getting values (vr must be defined)",
+                                         _c_unknown_vr, lambda m, o: None),
+}
+
+for _id, (_title, _clause, _f, _applies) in CASES.items():
+    BODIES[_id] = (lambda f: (lambda drv, extra: f(drv)))(_f)
+    register(Check(_id, _title, _clause, applies=_applies))

@@ -1,0 +1,255 @@
+"""Static checks: the model description alone, no FMU code run.
+
+- ``static.validate``: fmpy's :func:`fmpy.validation.validate_fmu` (schema,
+  names, model structure, start values, causality/variability, units);
+- ``static.units``: every unit used is defined, display units belong to their
+  unit, no unit is defined twice (FMI 2.0.4 §2.2.2, §2.2.3);
+- ``static.variables``: the causality / variability / initial table and the
+  start values it requires (FMI 2.0.4 §2.2.7);
+- ``static.structure``: ModelStructure lists exactly the outputs, the initial
+  unknowns the table makes unknown, and dependencies only on knowns
+  (FMI 2.0.4 §2.2.8).
+"""
+
+from __future__ import annotations
+
+from xml.etree import ElementTree as ET
+
+from .model import Model, Options
+from .registry import FAIL, PASS, Check, Outcome, register
+
+__all__ = ["legality_problems", "structure_problems", "unit_problems", "VARIABILITY", "INITIAL"]
+
+
+def _root(model: Model) -> ET.Element:
+    return ET.parse(model.unzip_dir / "modelDescription.xml").getroot()
+
+
+def _summary(problems: list[str], limit: int = 8) -> str:
+    head = "; ".join(problems[:limit])
+    more = f"; and {len(problems) - limit} more" if len(problems) > limit else ""
+    return f"{len(problems)} problem(s): {head}{more}"
+
+
+# --------------------------------------------------------------------------- validate
+
+def _validate(model: Model, opts: Options) -> Outcome:
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(model.path))
+    if problems:
+        return Outcome(FAIL, _summary([str(p) for p in problems]), "fmpy.validation.validate_fmu",
+                       details={"problems": [str(p) for p in problems]})
+    return Outcome(PASS, "fmpy.validation.validate_fmu reports no problem", "fmpy.validation.validate_fmu")
+
+
+# --------------------------------------------------------------------------- units
+
+def unit_problems(root: ET.Element) -> tuple[list[str], list[str]]:
+    """``(problems, notes)`` of the units of a model description."""
+    problems, notes = [], []
+    units: dict[str, set[str]] = {}
+    for u in root.iter("Unit"):
+        name = u.get("name")
+        if name in units:
+            problems.append(f"unit {name!r} is defined twice in UnitDefinitions")
+        units[name] = {d.get("name") for d in u.iter("DisplayUnit")}
+    types = {t.get("name"): t for t in root.iter("SimpleType")}
+    used, without = set(), []
+    reals = 0
+    for sv in root.iter("ScalarVariable"):
+        real = sv.find("Real")
+        if real is None:
+            continue
+        reals += 1
+        unit, display = real.get("unit"), real.get("displayUnit")
+        declared = real.get("declaredType")
+        if declared:
+            t = types.get(declared)
+            if t is None:
+                problems.append(f"{sv.get('name')}: declaredType {declared!r} is not in TypeDefinitions")
+            elif t.find("Real") is not None:
+                unit = unit or t.find("Real").get("unit")
+                display = display or t.find("Real").get("displayUnit")
+        if unit is None:
+            without.append(sv.get("name"))
+            continue
+        used.add(unit)
+        if unit not in units:
+            problems.append(f"{sv.get('name')}: unit {unit!r} is not defined in UnitDefinitions")
+        elif display and display not in units[unit]:
+            problems.append(f"{sv.get('name')}: displayUnit {display!r} is not a DisplayUnit of {unit!r}")
+    for t in types.values():
+        r = t.find("Real")
+        if r is not None and r.get("unit") and r.get("unit") not in units:
+            problems.append(f"type {t.get('name')}: unit {r.get('unit')!r} is not defined in UnitDefinitions")
+    if without:
+        notes.append(f"{len(without)} of {reals} Real variables have no unit (allowed), e.g. {without[:3]}")
+    unused = sorted(set(units) - used)
+    if unused:
+        notes.append(f"UnitDefinitions lists units no variable uses: {unused}")
+    return problems, notes
+
+
+def _units(model: Model, opts: Options) -> Outcome:
+    problems, notes = unit_problems(_root(model))
+    if problems:
+        return Outcome(FAIL, _summary(problems), "modelDescription.xml", note="; ".join(notes))
+    return Outcome(PASS, "every unit used is defined, every displayUnit belongs to its unit", "modelDescription.xml",
+                   note="; ".join(notes))
+
+
+# --------------------------------------------------------------------------- causality, variability, initial
+
+#: FMI 2.0.4 §2.2.7: allowed variability per causality.
+VARIABILITY = {"parameter": {"fixed", "tunable"}, "calculatedParameter": {"fixed", "tunable"},
+               "input": {"discrete", "continuous"}, "output": {"constant", "discrete", "continuous"},
+               "local": {"constant", "fixed", "tunable", "discrete", "continuous"},
+               "independent": {"continuous"}}
+#: allowed ``initial`` per (causality, variability); absent key: ``initial`` must not be given.
+INITIAL = {("parameter", "fixed"): {"exact"}, ("parameter", "tunable"): {"exact"},
+           ("calculatedParameter", "fixed"): {"calculated", "approx"},
+           ("calculatedParameter", "tunable"): {"calculated", "approx"},
+           ("output", "constant"): {"exact"}, ("output", "discrete"): {"calculated", "exact", "approx"},
+           ("output", "continuous"): {"calculated", "exact", "approx"},
+           ("local", "constant"): {"exact"}, ("local", "fixed"): {"calculated", "approx"},
+           ("local", "tunable"): {"calculated", "approx"},
+           ("local", "discrete"): {"calculated", "exact", "approx"},
+           ("local", "continuous"): {"calculated", "exact", "approx"}}
+#: the default of ``initial`` where the table has one, else "calculated" (FMI 2.0.4 §2.2.7, table 2).
+DEFAULT_INITIAL = {("parameter", "fixed"): "exact", ("parameter", "tunable"): "exact",
+                   ("output", "constant"): "exact", ("local", "constant"): "exact"}
+
+
+def effective_initial(sv: ET.Element) -> str | None:
+    caus = sv.get("causality", "local")
+    var = sv.get("variability", "continuous")
+    initial = sv.get("initial")
+    if initial:
+        return initial
+    if (caus, var) in DEFAULT_INITIAL:
+        return DEFAULT_INITIAL[(caus, var)]
+    return "calculated" if (caus, var) in INITIAL else None
+
+
+def legality_problems(root: ET.Element) -> list[str]:
+    """Violations of the FMI 2.0.4 §2.2.7 table, one message per variable and rule."""
+    out = []
+    for sv in root.iter("ScalarVariable"):
+        name = sv.get("name")
+        caus = sv.get("causality", "local")
+        var = sv.get("variability", "continuous")
+        typ = next(iter(sv)).tag
+        if caus not in VARIABILITY:
+            out.append(f"{name}: unknown causality {caus!r}")
+            continue
+        if var not in VARIABILITY[caus]:
+            out.append(f"{name}: {caus}/{var} is not an allowed combination")
+        if var == "continuous" and typ != "Real":
+            out.append(f"{name}: only Real variables can be continuous ({typ}/{var})")
+        initial = sv.get("initial")
+        allowed = INITIAL.get((caus, var))
+        if initial is not None and (allowed is None or initial not in allowed):
+            out.append(f"{name}: initial={initial} not allowed for {caus}/{var}")
+        eff = effective_initial(sv)
+        has_start = next(iter(sv)).get("start") is not None
+        if (caus == "input" or eff in ("exact", "approx")) and not has_start:
+            out.append(f"{name}: {caus}/{var} with initial={eff} needs a start value")
+        if eff == "calculated" and caus != "input" and has_start:
+            out.append(f"{name}: initial=calculated must not have a start value")
+    return out
+
+
+def _variables(model: Model, opts: Options) -> Outcome:
+    problems = legality_problems(_root(model))
+    n = len(model.md.modelVariables)
+    if problems:
+        return Outcome(FAIL, _summary(problems), "modelDescription.xml", details={"problems": problems})
+    return Outcome(PASS, f"all {n} variables have a legal causality/variability/initial and the start values "
+                         f"they need", "modelDescription.xml")
+
+
+# --------------------------------------------------------------------------- model structure
+
+def structure_problems(root: ET.Element) -> list[str]:
+    """Violations of FMI 2.0.4 §2.2.8 in a co-simulation model description."""
+    svs = list(root.iter("ScalarVariable"))
+    index = {i + 1: sv for i, sv in enumerate(svs)}
+    name = {i: sv.get("name") for i, sv in index.items()}
+    outputs = {i for i, sv in index.items() if sv.get("causality") == "output"}
+    inputs = {i for i, sv in index.items() if sv.get("causality") == "input"}
+    independent = {i for i, sv in index.items() if sv.get("causality") == "independent"}
+    problems = []
+    ms = root.find("ModelStructure")
+    if ms is None:
+        return ["no <ModelStructure> element"]
+
+    def unknowns(tag):
+        el = ms.find(tag)
+        return [] if el is None else list(el.findall("Unknown"))
+
+    def deps_of(u, where, knowns, what):
+        i = int(u.get("index"))
+        deps = u.get("dependencies")
+        if deps is None:
+            return
+        try:
+            ds = [int(d) for d in deps.split()]
+        except ValueError:
+            problems.append(f"{where} {name.get(i, i)}: dependencies {deps!r} are not indices")
+            return
+        kinds = (u.get("dependenciesKind") or "").split()
+        if kinds and len(kinds) != len(ds):
+            problems.append(f"{where} {name.get(i, i)}: {len(ds)} dependencies but {len(kinds)} dependenciesKind")
+        for d in ds:
+            if d not in index:
+                problems.append(f"{where} {name.get(i, i)}: dependency {d} is not a ScalarVariable index")
+            elif d not in knowns:
+                problems.append(f"{where} {name.get(i, i)}: depends on {name[d]} "
+                                f"({index[d].get('causality', 'local')}), which is not {what}")
+
+    listed = []
+    for u in unknowns("Outputs"):
+        i = int(u.get("index"))
+        listed.append(i)
+        if i not in outputs:
+            problems.append(f"Outputs lists index {i} ({name.get(i, '?')}), which is not an output")
+        deps_of(u, "output", inputs | independent, "an input or the independent variable")
+    if len(listed) != len(set(listed)):
+        problems.append("Outputs lists an index twice")
+    for i in sorted(outputs - set(listed)):
+        problems.append(f"output {name[i]} is missing from ModelStructure/Outputs")
+    # initial unknowns: outputs with initial approx/calculated and calculated parameters (§2.2.8)
+    expected = {i for i, sv in index.items()
+                if (sv.get("causality") == "output" and effective_initial(sv) in ("approx", "calculated"))
+                or sv.get("causality") == "calculatedParameter"}
+    init_knowns = {i for i, sv in index.items()
+                   if sv.get("causality") in ("input", "independent")
+                   or effective_initial(sv) == "exact"}
+    got = []
+    for u in unknowns("InitialUnknowns"):
+        got.append(int(u.get("index")))
+        deps_of(u, "initial unknown", init_knowns, "an input, the independent variable or exact at initialization")
+    for i in sorted(expected - set(got)):
+        problems.append(f"{name[i]} (initial={effective_initial(index[i])}) is missing from InitialUnknowns")
+    for i in sorted(set(got) - expected - {i for i, sv in index.items() if sv.get("causality") == "local"}):
+        problems.append(f"InitialUnknowns lists {name.get(i, i)}, which is not an initial unknown")
+    return problems
+
+
+def _structure(model: Model, opts: Options) -> Outcome:
+    problems = structure_problems(_root(model))
+    if problems:
+        return Outcome(FAIL, _summary(problems), "modelDescription.xml", details={"problems": problems})
+    return Outcome(PASS, f"ModelStructure lists the {len(model.variables('output'))} outputs and the initial "
+                         f"unknowns, with dependencies on knowns only", "modelDescription.xml")
+
+
+register(Check("static.validate", "fmpy validate_fmu is clean",
+               "FMI 2.0.4 §2.2 model description schema, names, structure, start values", static=_validate))
+register(Check("static.units", "units defined and consistent",
+               "FMI 2.0.4 §2.2.2 UnitDefinitions, §2.2.3 TypeDefinitions", static=_units))
+register(Check("static.variables", "causality, variability, initial and start values",
+               "FMI 2.0.4 §2.2.7 table of causality/variability/initial", static=_variables))
+register(Check("static.structure", "ModelStructure lists outputs, initial unknowns and dependencies",
+               "FMI 2.0.4 §2.2.8 ModelStructure", static=_structure))
