@@ -116,7 +116,7 @@ def bitwise_diff(a: np.ndarray, b: np.ndarray, drv: Driver, pts, k0: int = 0) ->
         return ""
     i, j = np.argwhere(d)[0]
     return (f"{int(d.sum())} values differ; first {drv.outputs[j].name} at t = {float(pts[k0 + i + 1]):g} s: "
-            f"{a[i, j]!r} != {b[i, j]!r}")
+            f"{float(a[i, j])!r} != {float(b[i, j])!r}")
 
 
 def _done(inst: Instance) -> None:
@@ -152,7 +152,7 @@ def _run_start_values(drv: Driver, extra: dict) -> Outcome:
         if bad.any():
             i, jj = np.argwhere(bad)[0]
             v = drv.outputs[real[jj]]
-            raise Failed(f"output {v.name} = {rows[i, real[jj]]!r} at t = {float(pts[i + 1]):g} s although "
+            raise Failed(f"output {v.name} = {float(rows[i, real[jj]])!r} at t = {float(pts[i + 1]):g} s although "
                          f"fmi2DoStep and fmi2GetReal returned fmi2OK ({int(bad.sum())} non-finite values)",
                          f"fmi2GetReal after fmi2DoStep({float(pts[i]):.9g}, {float(pts[i + 1] - pts[i]):.9g})")
     st = inst.terminate()
@@ -312,9 +312,17 @@ def _state_serialize(drv: Driver, extra: dict) -> Outcome:
 
 # --------------------------------------------------------------------------- steps
 
+def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b|, 0 where both are the same non-finite value, inf where only one is."""
+    with np.errstate(invalid="ignore"):
+        d = np.abs(a - b)
+    same = (a == b) | (np.isnan(a) & np.isnan(b))
+    return np.where(same, 0.0, np.where(np.isfinite(d), d, np.inf))
+
+
 @body("steps.variable")
 def _steps_variable(drv: Driver, extra: dict) -> Outcome:
-    """Fixed grids h, h/2, h/4 and a random partition with steps in [h/4, h]:
+    """Fixed grids h, h/2, h/4 and a random refinement of the h grid (steps in (0, h]):
     the outputs at the stop time must converge (d2 = |y_h/2 - y_h/4| <= 1.5 d1
     + atol, d1 = |y_h - y_h/2|) and the partition must agree with the finest
     grid within 3 d1 + atol: for a method of order p >= 1 its error is at most
@@ -326,31 +334,38 @@ def _steps_variable(drv: Driver, extra: dict) -> Outcome:
         _done(inst)
         finals[div] = rows[-1, real]
         if div == 4:
-            scale = 1.0 + np.abs(rows[:, real]).max(axis=0) if rows.size else np.ones(len(real))
+            r = rows[:, real]
+            scale = 1.0 + np.where(np.isfinite(r), np.abs(r), 0.0).max(axis=0) if rows.size else np.ones(len(real))
+    # every point of the h grid, each interval cut at random into 1 to 3 unequal steps (sizes in (0, h]):
+    # the partition varies the step but still samples every point the fixed grids share (inputs given
+    # by samples, or outputs that are extremes over communication points, stay comparable)
     rng = np.random.default_rng(20261216)
-    w = rng.uniform(0.25, 1.0, int(2.0 * (drv.stop - drv.start) / drv.h) + 4) * drv.h
-    t = drv.start + np.concatenate(([0.0], np.cumsum(w)))
-    pts = t[t < drv.stop - 0.25 * drv.h]
-    pts = np.append(pts, drv.stop)
+    coarse = drv.points()
+    pieces = [coarse[:1]]
+    for a, b in zip(coarse[:-1], coarse[1:]):
+        cuts = np.sort(rng.uniform(0.15, 0.85, int(rng.integers(0, 3))))
+        pieces.append(a + (b - a) * np.append(cuts, 1.0))
+    pts = np.concatenate(pieces)
+    pts[-1] = drv.stop
     inst = drv.instance("var")
     start(drv, inst, fail=Failed)
     rows = steps(drv, inst, pts, fail=Failed, what=f"the partition of {len(pts) - 1} steps of "
-                                                   f"{drv.h / 4:g}..{drv.h:g} s")
+                                                   f"{np.diff(pts).min():.3g}..{np.diff(pts).max():.3g} s")
     _done(inst)
     y1, y2, y4, yv = finals[1], finals[2], finals[4], rows[-1, real]
     atol = 1e-9 * scale
-    d1, d2, dv = np.abs(y1 - y2), np.abs(y2 - y4), np.abs(yv - y4)
+    d1, d2, dv = _dist(y1, y2), _dist(y2, y4), _dist(yv, y4)
     names = [drv.outputs[j].name for j in real]
     for j, n in enumerate(names):
         if not d2[j] <= 1.5 * d1[j] + atol[j]:
-            raise Failed(f"{n} at t = {drv.stop:g} s does not converge as the step shrinks: h {y1[j]!r}, h/2 {y2[j]!r},"
-                         f" h/4 {y4[j]!r} (the FMU may not use communicationStepSize)", "fmi2DoStep(t, h/2)")
+            raise Failed(f"{n} at t = {drv.stop:g} s does not converge as the step shrinks: h {float(y1[j])!r}, h/2 "
+                         f"{float(y2[j])!r}, h/4 {float(y4[j])!r} (the FMU may not use communicationStepSize)", "fmi2DoStep(t, h/2)")
         if not dv[j] <= 3.0 * d1[j] + atol[j]:
-            raise Failed(f"{n} at t = {drv.stop:g} s after {len(pts) - 1} variable steps is {yv[j]!r}, but {y4[j]!r} "
+            raise Failed(f"{n} at t = {drv.stop:g} s after {len(pts) - 1} variable steps is {float(yv[j])!r}, but {float(y4[j])!r} "
                          f"with steps of h/4 (allowed deviation {3 * d1[j] + atol[j]:.3g}, from the step "
                          f"sensitivity |y_h - y_h/2| = {d1[j]:.3g})", "fmi2DoStep with varying step sizes")
     worst = float(np.max(dv / (3 * d1 + atol))) if len(real) else 0.0
-    return Outcome(PASS, f"{len(pts) - 1} steps of {drv.h / 4:g}..{drv.h:g} s agree at t = {drv.stop:g} s with steps "
+    return Outcome(PASS, f"{len(pts) - 1} steps of {np.diff(pts).min():.3g}..{np.diff(pts).max():.3g} s agree at t = {drv.stop:g} s with steps "
                          f"of h/4 within the bound from the step sensitivity (worst ratio {worst:.2f})",
                    "fmi2DoStep with varying step sizes", details={"worst_ratio": worst})
 
