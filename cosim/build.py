@@ -1,4 +1,4 @@
-"""Build the project's four FMUs from ``fmu_sources/`` with pythonfmu.
+"""Build the project's FMUs from ``fmu_sources/`` with pythonfmu.
 
 Each FMU bundles its slave script, the pure core :mod:`auvppc` and the
 shared template :mod:`auvppc_fmi` (pythonfmu project files), and is checked
@@ -32,7 +32,8 @@ def _sources() -> Path:
 
 
 SOURCES = _sources()
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant",
+          "WrenchAllocator")
 PACKAGES = ("auvppc", "auvppc_fmi")
 STAMP = "resources/auvppc_build.json"
 #: pythonfmu capability flags: FMU state get/set and serialization are

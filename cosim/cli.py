@@ -106,8 +106,8 @@ def write_outputs(result, system, out: Path, error: str | None = None) -> dict:
     if len(result.data) > 1:
         names = result.data.dtype.names
         comp = {Path(str(c.fmu)).stem: c.name for c in system.components}
-        plant, ref, dist = comp.get("AuvPlant", "plant"), comp.get("ReferenceTrajectory", "reference"), \
-            comp.get("OceanDisturbance", "disturbance")
+        plant = comp.get("AuvPlant", comp.get("Remus100Plant", "plant"))
+        ref, dist = comp.get("ReferenceTrajectory", "reference"), comp.get("OceanDisturbance", "disturbance")
         if f"{plant}.pose.x" in names and f"{ref}.ref.x" in names:
             trajectory_figure(result.data, out / "trajectory.png", title=f"{system.name}: trajectory",
                               plant=plant, reference=ref, disturbance=dist)
@@ -115,6 +115,12 @@ def write_outputs(result, system, out: Path, error: str | None = None) -> dict:
             P = PpcParams(**{k: v for k, v in cp.items() if k != "strict"})
             errors_figure(result.data, out / "errors.png", cp, steady_from=settling_time(P),
                           controller=cname, title=f"{system.name}: tracking errors and funnels")
+        alloc = next((c for c in system.components if Path(str(c.fmu)).stem == "WrenchAllocator"), None)
+        if alloc is not None and f"{alloc.name}.cmd.n" in names:  # actuator loop: commands vs limits
+            from .plots import actuator_figure
+            actuator_figure(result.data, out / "actuators.png", limits=alloc.parameters, controller=cname,
+                            allocator=alloc.name, plant=comp.get("Remus100Plant", "plant"),
+                            title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
     return summary
 
 

@@ -1,8 +1,11 @@
-"""Figures in the manner of the paper's Figs. 3 and 4.
+"""Figures in the manner of the paper's Figs. 3 and 4, and of the actuator loop.
 
 ``trajectory_figure``: 3-D desired vs actual path with the current as arrows
 (Fig. 3).  ``errors_figure``: e_d, e_o, e_t with their funnels, and a zoom on
-the steady state (Fig. 4).  Both take the recorded structured array.
+the steady state (Fig. 4).  ``actuator_figure``: demanded against achieved
+wrench and the actuator commands against their limits (a WrenchAllocator in
+the loop).  ``funnels_figure``: all six normalized errors against |xi| < 1.
+All take the recorded structured array.
 """
 
 from __future__ import annotations
@@ -93,6 +96,125 @@ def errors_figure(data: np.ndarray, path: Path, controller_params: Mapping[str, 
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Tracking errors and prescribed performance bounds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def _names(data: np.ndarray) -> set[str]:
+    return set(data.dtype.names or ())
+
+
+def _shade(ax, t: np.ndarray, mask: np.ndarray, color: str, label: str | None = None) -> None:
+    """Shade the intervals of ``t`` where ``mask`` is true."""
+    if not mask.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    first = True
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[a], t[min(b, len(t) - 1)], color=color, alpha=0.25, lw=0,
+                   label=label if first else None)
+        first = False
+
+
+def actuator_figure(data: np.ndarray, path: Path, limits: Mapping[str, float] | None = None,
+                    controller: str = "controller", allocator: str = "allocator", plant: str = "plant",
+                    title: str = "") -> Path:
+    """Demanded against achieved wrench, and actuator commands against their limits.
+
+    Left column, per axis X [N], M [N.m], N [N.m]: the controller's demand
+    ``tau.*``, the allocator's expected wrench ``alloc.*`` (the forward model
+    at the saturated commands) and, if recorded, the plant's actuator wrench
+    ``act.*`` (after the lags).  Right column: the allocator's commands
+    ``cmd.n`` [rpm], ``cmd.delta_r``, ``cmd.delta_s`` [deg], the plant's
+    actuator states ``act.*`` and the limits (dashed).  Intervals where the
+    allocator flags saturation (``sat.*``) are shaded in both columns.
+
+    Parameters
+    ----------
+    data : structured array
+        The recording (``time`` plus ``component.variable`` columns).
+    path : Path
+        The PNG to write.
+    limits : mapping, optional
+        ``n_max`` [rpm], ``delta_max_r``, ``delta_max_s`` [rad]; default
+        Fossen's REMUS 100 (1525 rpm, 15 deg).
+    """
+    import math
+
+    plt = _plt()
+    lim = {"n_max": 1525.0, "delta_max_r": math.radians(15.0), "delta_max_s": math.radians(15.0)}
+    lim.update(dict(limits or {}))
+    names = _names(data)
+    t = data["time"]
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    rows = (("X", "n", "$X$ [N]", "propeller $n$ [rpm]", 1.0, lim["n_max"]),
+            ("M", "delta_s", "$M$ [N m]", r"stern planes $\delta_s$ [deg]", 180.0 / math.pi, lim["delta_max_s"]),
+            ("N", "delta_r", "$N$ [N m]", r"rudder $\delta_r$ [deg]", 180.0 / math.pi, lim["delta_max_r"]))
+    for r, (w, a, wlabel, alabel, scale, amax) in enumerate(rows):
+        sat = data[f"{allocator}.sat.{a}"].astype(bool) if f"{allocator}.sat.{a}" in names else np.zeros(len(t), bool)
+        ax = axes[r, 0]
+        if f"{controller}.tau.{w}" in names:
+            ax.plot(t, data[f"{controller}.tau.{w}"], color="0.6", lw=1, label="demanded (controller)")
+        if f"{allocator}.alloc.{w}" in names:
+            ax.plot(t, data[f"{allocator}.alloc.{w}"], "b-", lw=1, label="expected (allocator)")
+        if f"{plant}.act.{w}" in names:
+            ax.plot(t, data[f"{plant}.act.{w}"], "k--", lw=0.9, label="achieved (plant)")
+        _shade(ax, t, sat, "r", "saturated")
+        ax.set_ylabel(wlabel)
+        ax.grid(alpha=0.3)
+        ax = axes[r, 1]
+        if f"{allocator}.cmd.{a}" in names:
+            ax.plot(t, data[f"{allocator}.cmd.{a}"] * scale, "b-", lw=1, label="command")
+        if f"{plant}.act.{a}" in names:
+            ax.plot(t, data[f"{plant}.act.{a}"] * scale, "k--", lw=0.9, label="state (after the lag)")
+        for s in (1.0, -1.0):
+            ax.axhline(s * amax * scale, color="r", ls=":", lw=1, label="limit" if s > 0 else None)
+        _shade(ax, t, sat, "r")
+        ax.set_ylabel(alabel)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[0, 1].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    fig.suptitle(title or "Wrench allocation: demanded vs achieved, commands vs limits")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def funnels_figure(data: np.ndarray, path: Path, controller: str = "controller", title: str = "") -> Path:
+    """The six normalized errors xi_d .. xi_r against the funnel |xi| < 1.
+
+    Uses the controller's recorded ``xi.*`` (before saturation); a channel
+    that leaves its funnel shows |xi| >= 1, and its first exit is marked.
+    """
+    plt = _plt()
+    names = _names(data)
+    t = data["time"]
+    labels = {"d": "distance $\\xi_d$", "o": "heading $\\xi_o$", "t": "pitch angle $\\xi_t$",
+              "u": "surge $\\xi_u$", "q": "pitch rate $\\xi_q$", "r": "yaw rate $\\xi_r$"}
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
+    for i, ch in enumerate("dotuqr"):
+        ax = axes[i % 3, i // 3]
+        col = f"{controller}.xi.{ch}"
+        if col in names:
+            xi = data[col]
+            ax.plot(t, np.clip(xi, -1.5, 1.5), "k-", lw=0.9)
+            out = np.flatnonzero(np.abs(xi) >= 1.0)
+            if len(out):
+                ax.axvline(t[out[0]], color="r", lw=1)
+                ax.text(t[out[0]], 1.2, f" exit at {t[out[0]]:.1f} s", color="r", fontsize=8)
+            ax.set_title(f"{labels[ch]}: peak {np.max(np.abs(xi)):.3f}", fontsize=9)
+        for s in (1.0, -1.0):
+            ax.axhline(s, color="0.5", ls="--", lw=1)
+        ax.set_ylim(-1.5, 1.5)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    fig.suptitle(title or "Normalized errors against their funnels (|xi| < 1)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
