@@ -1,4 +1,4 @@
-"""Build the project's four FMUs from ``fmu_sources/`` with pythonfmu.
+"""Build the project's FMUs from ``fmu_sources/`` with pythonfmu.
 
 Each FMU bundles its slave script, the pure core :mod:`auvppc` and the
 shared template :mod:`auvppc_fmi` (pythonfmu project files), and is checked

@@ -96,7 +96,7 @@ def controller_params(system) -> dict:
 
 
 #: Files ``run`` writes into its output directory.
-RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png")
+RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png", "actuators.png")
 
 
 def failure_record(exc) -> dict:
@@ -143,6 +143,13 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
             with atomic_path(out / "errors.png") as tmp:
                 errors_figure(result.data, tmp, cp, steady_from=settling_time(P),
                               controller=cname, title=f"{system.name}: tracking errors and funnels")
+        alloc = next((c for c in system.components if Path(str(c.fmu)).stem == "WrenchAllocator"), None)
+        if alloc is not None and f"{alloc.name}.cmd.n" in names:  # actuator loop: commands vs limits
+            from .plots import actuator_figure
+            with atomic_path(out / "actuators.png") as tmp:
+                actuator_figure(result.data, tmp, limits=alloc.parameters, controller=cname,
+                                allocator=alloc.name, plant=comp.get("Remus100Plant", "plant"),
+                                title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
     return summary
 
 
