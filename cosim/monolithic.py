@@ -28,6 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from auvppc import control, disturbance, plant, trajectory
+from auvppc.funnel import FunnelMonitor
 from auvppc.vehicle import VehicleParams
 
 PLANT_INIT = ("x0", "y0", "z0")
@@ -60,6 +61,8 @@ class MonolithicResult:
     steps: int
     violations: int
     peak_xi: tuple[float, ...]
+    first_exit_time: float = -1.0
+    first_exit_channel: int = 0
 
 
 COLUMNS = ("time", "x", "y", "z", "u", "v", "w", "p", "q", "r", "X", "M", "N",
@@ -102,8 +105,8 @@ def run_monolithic(plant_params: Mapping[str, Any] | None = None,
     tau_prev = law.evaluate(0.0, x[0], x[1], x[2], R, x[7], x[11], x[12], *ref)[0]
     rows = n // record_every + 1
     data = np.zeros(rows, dtype=[(c, "f8") for c in COLUMNS])
-    peak = [0.0] * 6
-    violations, episode = 0, False
+    monitor = FunnelMonitor()  # the controller FMU's own episode and peak bookkeeping
+    update = monitor.update
     jacobi = algorithm == "jacobi"
     advance, rotation, evaluate = plant.advance, plant.rotation, law.evaluate
     waves, current = disturbance.waves, drift.current
@@ -114,18 +117,9 @@ def run_monolithic(plant_params: Mapping[str, Any] | None = None,
         R = rotation(x)
         tau, err, _, xi, _, viol = evaluate(t - start_time, x[0], x[1], x[2], R, x[7], x[11], x[12],
                                             ref[0], ref[1], ref[2])
-        if viol:
-            if strict:
-                raise RuntimeError(f"monolithic loop: funnel exit at t = {t!r}: {viol}")
-            if not episode:
-                violations += 1
-                episode = True
-        else:
-            episode = False
-        for i in range(6):
-            a = abs(xi[i])
-            if a > peak[i]:
-                peak[i] = a
+        if viol and strict:
+            raise RuntimeError(f"monolithic loop: funnel exit at t = {t!r}: {viol}")
+        update(t, xi, viol)
         if k % record_every == 0:
             data[row] = (t, x[0], x[1], x[2], *x[7:13], *tau, *err, *xi)
             row += 1
@@ -137,4 +131,5 @@ def run_monolithic(plant_params: Mapping[str, Any] | None = None,
         src = current() + waves(ts, table)
         ref = traj(ts)
     wall = time.perf_counter() - t0
-    return MonolithicResult(data[:row], wall, n, violations, tuple(peak))
+    return MonolithicResult(data[:row], wall, n, monitor.violations, tuple(monitor.peaks),
+                            monitor.first_exit_time, monitor.first_exit_channel)

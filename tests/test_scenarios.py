@@ -202,3 +202,23 @@ def test_cli_campaign_is_wired(capsys):
     assert cli_main(["campaign", "munk-boundary", "--show-spec"]) == 0
     out = capsys.readouterr().out
     assert "m_u" in out and "grid" in out
+
+
+def test_a_funnel_exit_is_reported_as_data_by_the_fmu_and_the_monolithic_loop(fmu_dir):
+    """A larger rho_r(0) lowers the initial yaw torque and the loop leaves the
+    yaw-rate funnel early (findings.md section 2): the controller's
+    ``funnel.first_exit_*`` outputs and the monolithic loop's FunnelMonitor
+    give the same time and channel, and the same episode count."""
+    system = load_system(SCENARIOS / "paper.toml", {"controller.rho_r_0": 6.0, "system.stop_time": 2.0},
+                         fmu_dir=fmu_dir)
+    co = run(system)
+    p = _params(system)
+    mono = run_monolithic(p["AuvPlant"], p["PpcController"], p["OceanDisturbance"], p["ReferenceTrajectory"],
+                          step=system.step, stop_time=system.stop_time, record_every=100)
+    assert mono.violations >= 1 and mono.first_exit_channel in range(1, 7)
+    assert co.data["controller.funnel.first_exit_channel"][-1] == mono.first_exit_channel
+    assert co.data["controller.funnel.first_exit_time"][-1] == pytest.approx(mono.first_exit_time, abs=1e-12)
+    assert co.data["controller.funnel.violations"][-1] == mono.violations
+    # before the exit the outputs hold the documented sentinels
+    assert co.data["controller.funnel.first_exit_time"][0] == -1.0
+    assert co.data["controller.funnel.first_exit_channel"][0] == 0
