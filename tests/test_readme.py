@@ -24,3 +24,15 @@ def test_readme_commands_are_what_ci_runs():
     assert 'pip install -e ".[test]" && python -m pytest' in readme
     assert 'pip install -e ".[test]"' in ci and "python -m pytest" in ci
     assert "pip install -e . && python -m cosim run paper" in readme
+
+
+def test_the_lowest_versions_ci_step_pins_the_declared_floors():
+    """.ci/run's second step installs exactly the lower bounds of pyproject.toml."""
+    import re
+    import tomllib
+
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    floors = dict(re.match(r"([A-Za-z0-9_.-]+)>=([0-9.]+)", d).groups() for d in deps)
+    ci = (ROOT / ".ci" / "run").read_text()
+    pins = dict(re.findall(r'"([A-Za-z0-9_.-]+)==([0-9.]+)"', ci))
+    assert {k: pins.get(k) for k in floors} == floors
