@@ -1,5 +1,11 @@
 """Continuous-time reference of the whole closed loop (verification oracle).
 
+Why one module of about 1,000 lines: it is the independent second writing of
+the paper's equations, and its value is that it shares nothing with the core.
+One self-contained file (configuration, sources, plant, law, solver), whose
+imports a test checks, keeps that independence auditable at a glance; about
+half of it is this docstring and the parameter documentation.
+
 A monolithic numpy/scipy model of plant, PPC law, waves, current and desired
 trajectory, integrated with :func:`scipy.integrate.solve_ivp` at tight
 tolerances.  It is a second, independent writing of the equations of the
