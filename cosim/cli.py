@@ -8,6 +8,8 @@
     python -m cosim export SCENARIO --format ssp|osp|container --out DIR [--algorithm A] [--set ...]
     python -m cosim verify [SCENARIO] [--stop-time T] [--out DIR]
     python -m cosim campaign [NAME|SCENARIO] [--spec FILE.toml] [--runs N] [--workers 2] [--out DIR]
+    python -m cosim compare SCENARIO [--controllers ppc,los-pid] [--stop-time T] [--out DIR]
+                            [--plants nominal|perturbed] [--workers N]
     python -m cosim check FMU [FMU ...] [--out DIR] [--only CHECK,...] [--stop-time T] [--step H]
                           [--inputs FILE.csv] [--ref FILE.csv]
 """
@@ -318,6 +320,12 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("campaign", help="robustness campaign over perturbed parameters (docs/campaigns.md)")
     campaign_arguments(c)
     c.set_defaults(func=cmd_campaign)
+    from .compare import cli as compare_cli
+
+    m = sub.add_parser("compare", help="the same scenario with each controller in the controller's place "
+                                       "(docs/baseline.md)")
+    compare_cli.add_arguments(m)
+    m.set_defaults(func=compare_cli.main)
     from .engine.check import cli as check_cli
 
     k = sub.add_parser("check", help="FMI 2.0 co-simulation compliance checklist on any FMU (docs/check.md)")

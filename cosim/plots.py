@@ -5,7 +5,10 @@
 the steady state (Fig. 4).  ``actuator_figure``: demanded against achieved
 wrench and the actuator commands against their limits (a WrenchAllocator in
 the loop).  ``funnels_figure``: all six normalized errors against |xi| < 1.
-All take the recorded structured array.
+All take the recorded structured array.  For comparisons of controllers
+(:mod:`cosim.compare`): ``comparison_errors_figure`` overlays several
+controllers' e_d, e_o, e_t on PPC's funnels, ``comparison_effort_figure``
+their wrench and its running integral of |tau|; both take arrays per run.
 """
 
 from __future__ import annotations
@@ -215,6 +218,106 @@ def funnels_figure(data: np.ndarray, path: Path, controller: str = "controller",
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Normalized errors against their funnels (|xi| < 1)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def comparison_errors_figure(runs: Sequence[tuple[str, np.ndarray, Mapping[str, np.ndarray]]], path: Path,
+                             params: PpcParams, steady_from: float | None = None, title: str = "") -> Path:
+    """e_d, e_o, e_t of several controllers overlaid on the same (PPC's) funnels.
+
+    Parameters
+    ----------
+    runs : sequence of (label, t, errors)
+        ``t`` [s], shape (n,); ``errors`` with ``e_d`` [m], ``e_o``, ``e_t``
+        [1] of shape (n,) (e.g. :func:`cosim.compare.metrics.tracking_errors`).
+    path : Path
+        The PNG to write.
+    params : PpcParams
+        The funnels: rho_d(t) and rho_low for e_d, +-rho_o(t), +-rho_t(t).
+    steady_from : float, optional
+        Start of the zoom of the right column [s]; default the last quarter.
+    """
+    plt = _plt()
+    t_all = np.concatenate([r[1] for r in runs])
+    t0, t1 = float(t_all.min()), float(t_all.max())
+    if steady_from is None or steady_from >= t1:
+        steady_from = t0 + 0.75 * (t1 - t0)
+    tg = np.linspace(t0, t1, 2000)
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8.5), gridspec_kw={"width_ratios": [2, 1]})
+    rows = (("e_d", "d", "$e_d$ [m]"), ("e_o", "o", "$e_o$ [-]"), ("e_t", "t", "$e_t$ [-]"))
+    for r, (name, ch, ylabel) in enumerate(rows):
+        f = params.funnel(ch)
+        rho = (f.rho_0 - f.rho_inf) * np.exp(-f.l * tg) + f.rho_inf
+        lo = np.full_like(tg, params.rho_low) if ch == "d" else -rho
+        for col in (0, 1):
+            ax = axes[r, col]
+            gm = slice(None) if col == 0 else tg >= steady_from
+            ax.fill_between(tg[gm], lo[gm], rho[gm], color="0.85", lw=0,
+                            label="PPC funnel" if (r, col) == (0, 0) else None)
+            ax.plot(tg[gm], rho[gm], color="0.45", ls="--", lw=0.9)
+            ax.plot(tg[gm], lo[gm], color="0.45", ls="--", lw=0.9)
+            zoom_vals = []
+            for label, t, err in runs:
+                m = slice(None) if col == 0 else t >= steady_from
+                ax.plot(t[m], err[name][m], lw=1.0, label=label)
+                if col == 1 and np.any(m):
+                    zoom_vals.append(err[name][m])
+            if col == 1 and zoom_vals:  # the zoom shows the errors and the band they should be in
+                v = np.concatenate(zoom_vals + [rho[gm], lo[gm]])
+                v = v[np.isfinite(v)]
+                if len(v):
+                    pad = 0.1 * (v.max() - v.min() or 1.0)
+                    ax.set_ylim(v.min() - pad, v.max() + pad)
+            ax.grid(alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(ylabel)
+                if ch == "d":
+                    ax.set_yscale("symlog", linthresh=0.1)
+        axes[r, 1].set_title("steady state" if r == 0 else "", fontsize=9)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    fig.suptitle(title or "Tracking errors of each controller over PPC's funnels")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def comparison_effort_figure(runs: Sequence[tuple[str, np.ndarray, Mapping[str, np.ndarray]]], path: Path,
+                             title: str = "") -> Path:
+    """The wrench of several controllers (left) and its running integral of |tau| dt (right).
+
+    Parameters
+    ----------
+    runs : sequence of (label, t, wrench)
+        ``t`` [s], shape (n,); ``wrench`` with ``X`` [N], ``M``, ``N`` [N m] of shape (n,).
+    path : Path
+        The PNG to write.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    units = {"X": "$X$ [N]", "M": "$M$ [N m]", "N": "$N$ [N m]"}
+    iunits = {"X": r"$\int |X| dt$ [N s]", "M": r"$\int |M| dt$ [N m s]", "N": r"$\int |N| dt$ [N m s]"}
+    for r, w in enumerate(("X", "M", "N")):
+        for label, t, tau in runs:
+            if w not in tau:
+                continue
+            y = np.asarray(tau[w], dtype=float)
+            axes[r, 0].plot(t, y, lw=0.8, label=label)
+            cum = np.concatenate(([0.0], np.cumsum(0.5 * (np.abs(y[1:]) + np.abs(y[:-1])) * np.diff(t))))
+            axes[r, 1].plot(t, cum, lw=1.0, label=label)
+        axes[r, 0].set_ylabel(units[w])
+        axes[r, 1].set_ylabel(iunits[w])
+        for c in (0, 1):
+            axes[r, c].grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    fig.suptitle(title or "Control effort")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

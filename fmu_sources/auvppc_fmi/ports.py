@@ -129,6 +129,12 @@ PORTS: dict[str, tuple[Port, ...]] = {
         wrench("tau", "XMN"),
         velocities("cmd", {"u": "cmd.u_d", "q": "cmd.q_d", "r": "cmd.r_d"}),
     ),
+    # the baseline: PpcController's inputs and wrench, so a system swaps one for the other
+    # without touching a port connection (its cmd.u_d alone is no velocity group: no cmd port)
+    "LosPidController": (
+        *_CONTROLLER_IN,
+        wrench("tau", "XMN"),
+    ),
     "OceanDisturbance": (
         vector("LinearVelocity", "current", ["current.x", "current.y", "current.z"]),
         wrench("wave", "XYZKMN"),

@@ -1,0 +1,106 @@
+"""``python -m cosim compare``: the arguments and the command (wired by :mod:`cosim.cli`).
+
+    python -m cosim compare SCENARIO [--controllers ppc,los-pid] [--stop-time T]
+                            [--set comp.param=value ...] [--out DIR]
+                            [--plants nominal|perturbed] [--workers N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["add_arguments", "main", "parse_controllers"]
+
+
+def parse_controllers(text: str) -> list[str]:
+    """``"ppc,los-pid"`` -> ``["ppc", "los-pid"]``; ValueError naming the known keys."""
+    from .swap import CONTROLLERS
+
+    keys = [k.strip() for k in text.split(",") if k.strip()]
+    bad = [k for k in keys if k not in CONTROLLERS]
+    if bad or not keys:
+        raise ValueError(f"--controllers {text!r}: unknown {bad or 'empty list'}; choose from "
+                         f"{', '.join(CONTROLLERS)} (comma-separated)")
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"--controllers {text!r}: a controller is named twice")
+    return keys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``compare``."""
+    p.add_argument("scenario", help="built-in name (paper, remus100-fins, ...) or TOML file")
+    p.add_argument("--controllers", default="ppc,los-pid",
+                   help="comma-separated controllers to put in the controller's place (default: ppc,los-pid)")
+    p.add_argument("--stop-time", type=float, help="shorter (or longer) horizon [s]")
+    p.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE",
+                   help="override a parameter of the scenario (repeatable); a parameter of the scenario's "
+                        "controller is dropped for a controller that does not declare it")
+    p.add_argument("--out", help="output directory (default: <home>/comparisons/<scenario>)")
+    p.add_argument("--plants", choices=("nominal", "perturbed"), default="nominal",
+                   help="nominal: the scenario as it is; perturbed: the slender plants with masses and "
+                        "dampings x0.5 and x2 (plants.json, plants.md)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes for --plants perturbed (default 2)")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the comparison; 0 if every controller's run completed, 1 otherwise (the files are written)."""
+    from ..analysis import write_json
+    from ..build import ensure_built
+    from ..cli import UsageError, load, scenario_path
+    from ..engine.io import DirectoryLock, check_writable, write_text
+    from ..paths import home
+    from .runner import COMPARISON_FILES, compare
+
+    try:
+        controllers = parse_controllers(args.controllers)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be at least 1")
+    perturbed = args.plants == "perturbed"
+    name = scenario_path(args.scenario).stem
+    out = Path(args.out) if args.out else home() / "comparisons" / (f"{name}-plants" if perturbed else name)
+    files = ("plants.json", "plants.md") if perturbed else COMPARISON_FILES
+    check_writable(out, files)
+    with DirectoryLock(out, f"cosim compare {name}"):
+        ensure_built()
+        if perturbed:
+            from ..cli import _parse_sets
+            from .plants import markdown, study
+
+            try:
+                rec = study(scenario_path(args.scenario), controllers, stop_time=args.stop_time,
+                            workers=args.workers, overrides=_parse_sets(args.set))
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            write_json(out / "plants.json", rec)
+            write_text(out / "plants.md", markdown(rec))
+            for k in controllers:
+                rs = [r for r in rec["rows"] if r["controller"] == k]
+                print(f"{k}: funnel held on {sum(1 for r in rs if r.get('held'))} of {len(rs)} plants, "
+                      f"completed {sum(1 for r in rs if r.get('completed'))}")
+            print(f"  written: {out}/plants.json, plants.md ({rec['wall_time_s']:.0f} s)")
+            return 0
+        system = load(args)
+        try:
+            rec = compare(system, controllers, out)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    ok = True
+    for k, c in rec["controllers"].items():
+        m = c["metrics"]
+        ok = ok and c["completed"]
+        if not m.get("samples"):
+            print(f"{k}: no rows: {c['failure']['message'] if c['failure'] else ''}", file=sys.stderr)
+            continue
+        e = m["errors"]["e_d"]
+        state = "completed" if c["completed"] else f"FAILED at t = {c['failure']['time']:.6g} s"
+        rms = "-" if e["rms_ss"] is None else f"{e['rms_ss']:.4f}"
+        print(f"{k} ({c['model']}): {state}; funnel held: {m['funnel']['held']} "
+              f"(exits d, o, t: {', '.join(str(v) for v in m['funnel']['exits'].values())}); "
+              f"steady-state e_d RMS {rms} m; int |X| dt {m['effort']['X']['int_abs']:.4g} N s")
+    print(f"  written: {out}/comparison.json, comparison.md, compare_errors.png, compare_effort.png "
+          f"and {', '.join(controllers)}/results.csv")
+    return 0 if ok else 1

@@ -1,0 +1,238 @@
+"""The comparison on perturbed plants: the same gains, the plant's masses and dampings scaled.
+
+Cases (as the robustness campaigns): every mass m_u..m_r and every damping
+X_u..N_r of the scenario's ``AuvPlant`` scaled by 0.5 and by 2, one at a
+time, and all masses and all dampings together (the four corners
+{0.5, 2} x {0.5, 2}); only the slender class is kept (m_v >= m_u and
+m_w >= m_u after scaling: beyond it the Munk coupling destabilizes the
+plant itself, findings.md section 3).  Each case runs with every
+controller, untouched: PPC with the scenario's parameters, LOS-PID with
+its nominal tuning.  Nothing is tuned per plant.
+
+Each run is reduced in its worker process to one row (:func:`row`) of
+:func:`.metrics.metrics`; no recording is kept.  The workers are spawned
+processes (pythonfmu FMUs share one interpreter per process, so threads
+would not help).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import itertools
+import multiprocessing
+import time
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215
+
+from .swap import CONTROLLERS
+
+__all__ = ["FACTORS", "plant_cases", "row", "run_case", "run_cases", "study", "markdown"]
+
+#: The scale factors of the study (as the campaigns' range [0.5, 2]).
+FACTORS = (0.5, 2.0)
+
+
+def _is_slender(p: Mapping[str, float]) -> bool:
+    return p["m_v"] >= p["m_u"] and p["m_w"] >= p["m_u"]
+
+
+def plant_cases(nominal: Mapping[str, float] | None = None,
+                factors: Sequence[float] = FACTORS) -> tuple[list[tuple[str, dict[str, float]]], list[str]]:
+    """The perturbed plants: ``[(label, {parameter: value})]`` of the slender class, and the labels dropped.
+
+    Parameters
+    ----------
+    nominal : mapping, optional
+        The nominal masses and dampings (the scenario's plant); default the
+        215-kg torpedo (:data:`auvppc.vehicle.TORPEDO_215`).
+    factors : sequence of float
+        The scale factors.
+    """
+    nom = {n: float(getattr(TORPEDO_215, n)) for n in MASS_NAMES + DAMPING_NAMES}
+    nom.update({k: float(v) for k, v in dict(nominal or {}).items() if k in nom})
+    raw: list[tuple[str, dict[str, float]]] = [("nominal", {})]
+    for n, f in itertools.product(MASS_NAMES + DAMPING_NAMES, factors):
+        raw.append((f"{n} x{f:g}", {n: f}))
+    for fm, fd in itertools.product(factors, factors):
+        raw.append((f"masses x{fm:g}, dampings x{fd:g}",
+                    {**{n: fm for n in MASS_NAMES}, **{n: fd for n in DAMPING_NAMES}}))
+    kept, dropped = [], []
+    for label, scale in raw:
+        p = {n: nom[n] * scale.get(n, 1.0) for n in nom}
+        if _is_slender(p):
+            kept.append((label, {n: p[n] for n in scale}))
+        else:
+            dropped.append(label)
+    return kept, dropped
+
+
+def row(m: Mapping[str, Any]) -> dict[str, Any]:
+    """The figures of one perturbed run, from its :func:`.metrics.metrics`."""
+    out: dict[str, Any] = {"t_end": m.get("t_end")}
+    if not m.get("samples"):
+        return out
+    fu = m["funnel"]
+    out["held"] = fu["held"]
+    out["exits"] = sum(fu["exits"].values())
+    out["first_exit"] = min((v for v in fu["first_exit_time"].values() if v is not None), default=None)
+    out["e_d_rms_ss"] = m["errors"]["e_d"]["rms_ss"]
+    out["e_d_peak_ss"] = m["errors"]["e_d"]["peak_ss"]
+    out["iae_e_d"] = m["iae_e_d"]
+    for w, e in m["effort"].items():
+        out[f"int_abs_{w}"] = e["int_abs"]
+        out[f"peak_abs_{w}"] = e["peak_abs"]
+    return out
+
+
+def run_case(scenario: str, overrides: Mapping[str, Any], controller: str,
+             fmu_dir: str | None = None) -> dict[str, Any]:
+    """Run ``scenario`` with ``overrides`` and ``controller`` in its place; one :func:`row`."""
+    from .. import scenarios
+    from .runner import ppc_params, run_controller, steady_window
+
+    system = scenarios.load(scenario, dict(overrides), fmu_dir=fmu_dir)
+    params, _ = ppc_params(system)
+    r = run_controller(system, controller)
+    from .metrics import metrics
+
+    out = row(metrics(r.data, params, steady_window(params, system.stop_time), r.roles))
+    out["completed"] = r.failure is None
+    if "held" in out:  # a run that stopped early did not hold its funnel to the end
+        out["held"] = bool(out["held"] and out["completed"])
+    if r.failure:
+        out["failure"] = r.failure["message"][:200]
+    viol = f"{r.roles.controller}.funnel.violations"
+    if len(r.data) and viol in (r.data.dtype.names or ()):
+        out["own_violations"] = int(r.data[viol][-1])
+    out["wall_s"] = r.wall_time
+    return out
+
+
+def _worker(job: tuple) -> dict[str, Any]:
+    label, scenario, overrides, controller, fmu_dir = job
+    t0 = time.perf_counter()
+    try:
+        r = run_case(scenario, overrides, controller, fmu_dir)
+    except Exception as exc:  # a row, never a lost study
+        r = {"completed": False, "failure": f"{type(exc).__name__}: {exc}"[:300],
+             "wall_s": time.perf_counter() - t0}
+    return {"plant": label, "controller": controller, **r}
+
+
+def run_cases(jobs: Sequence[tuple], workers: int = 2) -> list[dict[str, Any]]:
+    """Run ``(label, scenario, overrides, controller, fmu_dir)`` jobs in ``workers`` spawned processes, in order."""
+    if workers <= 1:
+        return [_worker(j) for j in jobs]
+    ctx = multiprocessing.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        return list(pool.map(_worker, jobs))
+
+
+def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
+          stop_time: float | None = None, workers: int = 2,
+          overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Every slender perturbed plant (:func:`plant_cases`) with every controller.
+
+    Parameters
+    ----------
+    scenario : str or Path
+        A scenario whose plant is an ``AuvPlant`` (its masses and dampings are scaled).
+    controllers : sequence of str
+        Keys of :data:`.swap.CONTROLLERS`.
+    stop_time : float, optional
+        A shortened horizon [s] (the steady-state window then follows
+        :func:`.runner.steady_window`); default the scenario's.
+    workers : int
+        Spawned worker processes (1: in this process).
+    overrides : mapping, optional
+        Further overrides of the scenario (``--set``).
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``stop_time``, ``steady_from``, ``dropped`` (the
+        non-slender cases), ``rows`` (one per plant and controller) and
+        ``wall_time_s``.
+    """
+    from .. import scenarios
+    from ..paths import fmu_dir
+    from .runner import ppc_params, steady_window
+    from .swap import roles_of
+
+    unknown = [k for k in controllers if k not in CONTROLLERS]
+    if unknown:
+        raise ValueError(f"unknown controllers {unknown}; choose from {', '.join(CONTROLLERS)}")
+    base = dict(overrides or {})
+    if stop_time is not None:
+        base["system.stop_time"] = stop_time
+    system = scenarios.load(scenario, base)
+    roles = roles_of(system)
+    plant = system.component(roles.plant)
+    if Path(str(plant.fmu)).stem != "AuvPlant":
+        raise ValueError(f"the perturbed-plant study scales AuvPlant's masses and dampings; the plant of "
+                         f"{system.name!r} is {Path(str(plant.fmu)).stem}; use the paper scenario")
+    cases, dropped = plant_cases(plant.parameters)
+    params, _ = ppc_params(system)
+    steady_from = steady_window(params, system.stop_time)
+    jobs = []
+    for label, values in cases:
+        ov = {**base, **{f"{roles.plant}.{k}": v for k, v in values.items()}}
+        for key in controllers:
+            jobs.append((label, str(scenarios.scenario_path(scenario)), ov, key, str(fmu_dir())))
+    t0 = time.perf_counter()
+    rows = run_cases(jobs, workers)
+    return {"scenario": system.name, "stop_time": system.stop_time, "step": system.step,
+            "steady_from": steady_from, "controllers": list(controllers),
+            "dropped": dropped, "rows": rows, "wall_time_s": time.perf_counter() - t0, "workers": workers}
+
+
+def _f(v: Any, fmt: str = ".3g") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        return format(v, fmt)
+    return str(v)
+
+
+def markdown(rec: Mapping[str, Any]) -> str:
+    """``plants.md``: one line per plant, the controllers side by side, and a count per controller."""
+    ctrls = rec["controllers"]
+    by = {(r["plant"], r["controller"]): r for r in rec["rows"]}
+    plants = list(dict.fromkeys(r["plant"] for r in rec["rows"]))
+    head = ["plant"]
+    for k in ctrls:
+        head += [f"{k}: funnel (exits)", f"{k}: e_d RMS / peak [m]", f"{k}: int \\|X\\|, \\|M\\|, \\|N\\| dt"]
+    lines = [f"# {rec['scenario']}: perturbed slender plants, same gains",
+             "",
+             f"{rec['stop_time']:g} s at h = {rec['step']:g} s; steady state from t = {rec['steady_from']:.1f} s; "
+             f"left out (not slender): {', '.join(rec['dropped']) or 'none'}. Funnel: PPC's d, o, t funnels "
+             f"on the recorded samples (for PPC its own count at every step in brackets).",
+             "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for p in plants:
+        cells = [p]
+        for k in ctrls:
+            r = by.get((p, k), {})
+            if not r.get("completed", False) and "held" not in r:
+                cells += [f"failed: {r.get('failure', '?')[:60]}", "-", "-"]
+                continue
+            own = f" [{r['own_violations']}]" if "own_violations" in r else ""
+            lost = "" if r.get("completed") else f", stopped at {_f(r.get('t_end'), '.1f')} s"
+            cells.append(f"{'held' if r.get('held') else 'exit'} ({r.get('exits', '-')}){own}{lost}")
+            cells.append(f"{_f(r.get('e_d_rms_ss'), '.4f')} / {_f(r.get('e_d_peak_ss'), '.4f')}")
+            cells.append(", ".join(_f(r.get(f'int_abs_{w}'), '.4g') for w in "XMN"))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "| controller | plants | funnel held | completed | e_d RMS < 0.1 m at steady state |",
+              "|---|---|---|---|---|"]
+    for k in ctrls:
+        rs = [r for r in rec["rows"] if r["controller"] == k]
+        held = sum(1 for r in rs if r.get("held"))
+        done = sum(1 for r in rs if r.get("completed"))
+        tight = sum(1 for r in rs if (r.get("e_d_rms_ss") is not None and r["e_d_rms_ss"] < 0.1))
+        lines.append(f"| {k} | {len(rs)} | {held} | {done} | {tight} |")
+    lines += ["", f"Wall time {rec['wall_time_s']:.0f} s with {rec['workers']} worker processes.", ""]
+    return "\n".join(lines)
