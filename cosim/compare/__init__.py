@@ -12,9 +12,9 @@ Units: :mod:`.metrics` (pure: figures of merit from recorded rows),
 worker processes), :mod:`.cli` (``add_arguments``, ``main``).
 """
 
-from .metrics import Roles, funnel_rho, metrics, tracking_errors
+from .metrics import Roles, controller_metrics, funnel_rho, tracking_errors
 from .runner import COMPARISON_FILES, compare, markdown, ppc_params, run_controller, steady_window
 from .swap import CONTROLLERS, roles_of, swap_controller
 
-__all__ = ["CONTROLLERS", "COMPARISON_FILES", "Roles", "compare", "funnel_rho", "markdown", "metrics",
+__all__ = ["CONTROLLERS", "COMPARISON_FILES", "Roles", "compare", "controller_metrics", "funnel_rho", "markdown",
            "ppc_params", "roles_of", "run_controller", "steady_window", "swap_controller", "tracking_errors"]

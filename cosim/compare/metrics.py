@@ -55,7 +55,7 @@ import numpy as np
 from auvppc.control import PpcParams
 
 __all__ = ["Roles", "ORIENTATION_CHANNELS", "WRENCH", "tracking_errors", "funnel_rho", "normalized",
-           "exits", "settling_time_into_band", "trapezoid", "metrics"]
+           "exits", "settling_time_into_band", "trapezoid", "controller_metrics"]
 
 #: The funnels both controllers are judged by (PPC's velocity funnels need PPC's own u_d, q_d, r_d).
 ORIENTATION_CHANNELS = ("d", "o", "t")
@@ -161,7 +161,7 @@ def _flag_time(t: np.ndarray, flag: np.ndarray) -> float:
     return float(np.sum(np.diff(t)[f[1:]])) if len(t) > 1 else 0.0
 
 
-def metrics(data: np.ndarray, params: PpcParams, steady_from: float, roles: Roles = Roles(),
+def controller_metrics(data: np.ndarray, params: PpcParams, steady_from: float, roles: Roles = Roles(),
             flags: Sequence[str] | None = None) -> dict[str, Any]:
     """The comparison figures of one run (JSON-ready; the module docstring defines each).
 

@@ -10,7 +10,7 @@ controller, untouched: PPC with the scenario's parameters, LOS-PID with
 its nominal tuning.  Nothing is tuned per plant.
 
 Each run is reduced in its worker process to one row (:func:`row`) of
-:func:`.metrics.metrics`; no recording is kept.  The workers are spawned
+:func:`.metrics.controller_metrics`; no recording is kept.  The workers are spawned
 processes (pythonfmu FMUs share one interpreter per process, so threads
 would not help).
 """
@@ -69,7 +69,7 @@ def plant_cases(nominal: Mapping[str, float] | None = None,
 
 
 def row(m: Mapping[str, Any]) -> dict[str, Any]:
-    """The figures of one perturbed run, from its :func:`.metrics.metrics`."""
+    """The figures of one perturbed run, from its :func:`.metrics.controller_metrics`."""
     out: dict[str, Any] = {"t_end": m.get("t_end")}
     if not m.get("samples"):
         return out
@@ -95,9 +95,9 @@ def run_case(scenario: str, overrides: Mapping[str, Any], controller: str,
     system = scenarios.load(scenario, dict(overrides), fmu_dir=fmu_dir)
     params, _ = ppc_params(system)
     r = run_controller(system, controller)
-    from .metrics import metrics
+    from .metrics import controller_metrics
 
-    out = row(metrics(r.data, params, steady_window(params, system.stop_time), r.roles))
+    out = row(controller_metrics(r.data, params, steady_window(params, system.stop_time), r.roles))
     out["completed"] = r.failure is None
     if "held" in out:  # a run that stopped early did not hold its funnel to the end
         out["held"] = bool(out["held"] and out["completed"])

@@ -2,7 +2,7 @@
 
 :func:`compare` runs the scenario once per controller (:mod:`.swap`), each
 run writing its ``results.csv`` and ``system.toml`` to ``<out>/<key>/``,
-reduces every recording to :func:`.metrics.metrics` under the *same*
+reduces every recording to :func:`.metrics.controller_metrics` under the *same*
 funnels (PPC's, from the scenario's ``PpcController`` parameters), and
 writes ``comparison.json``, ``comparison.md``, ``compare_errors.png``
 (e_d, e_o, e_t of every controller over PPC's funnels) and
@@ -24,7 +24,7 @@ import numpy as np
 from auvppc.control import PpcParams
 
 from ..engine.system import System
-from .metrics import ORIENTATION_CHANNELS, WRENCH, Roles, metrics, tracking_errors
+from .metrics import ORIENTATION_CHANNELS, WRENCH, Roles, controller_metrics, tracking_errors
 from .swap import CONTROLLERS, controller_component, roles_of, swap_controller
 
 __all__ = ["ControllerRun", "ppc_params", "steady_window", "run_controller", "compare", "comparison_record",
@@ -138,7 +138,7 @@ def comparison_record(system: System, runs: Sequence[ControllerRun], params: Ppc
                       "reference": r.roles.reference, "allocator": r.roles.allocator},
             "parameters": dict(controller_component(r.system).parameters),
             "wall_time_s": r.wall_time, "macro_steps": r.steps,
-            "metrics": metrics(r.data, params, steady_from, r.roles),
+            "metrics": controller_metrics(r.data, params, steady_from, r.roles),
         }
         names = set(r.data.dtype.names or ())
         viol = f"{r.roles.controller}.funnel.violations"
