@@ -80,6 +80,13 @@ def _settle(t, inside):
     return t[k]
 
 
+def _effort(tau, t, ss) -> dict:
+    return {"int_abs": _trap([abs(x) for x in tau], t), "int_sq": _trap([x * x for x in tau], t),
+            "total_variation": sum(abs(tau[k] - tau[k - 1]) for k in range(1, len(tau))),
+            "total_variation_ss": sum(abs(tau[k] - tau[k - 1]) for k in ss[1:]),
+            "peak_abs": max(abs(x) for x in tau)}
+
+
 def recompute(rows: np.ndarray, funnels: dict, steady_from: float, roles: dict) -> dict:
     """The figures of one run, row by row, from the CSV (see cosim/compare/metrics.py for the definitions)."""
     p, ref, c, alloc = roles["plant"], roles["reference"], roles["controller"], roles["allocator"]
@@ -122,13 +129,9 @@ def recompute(rows: np.ndarray, funnels: dict, steady_from: float, roles: dict) 
            "exits_below_rho_low": _episodes([x <= low for x in e_d]),
            "peak_abs_xi": {"d": max(xi_d), "o": max(xi_o), "t": max(xi_t)},
            "effort": {}, "saturation_time": {}}
-    for w in "XMN":
-        tau = [float(x) for x in rows[f"{c}.tau.{w}"]]
-        res["effort"][w] = {
-            "int_abs": _trap([abs(x) for x in tau], t), "int_sq": _trap([x * x for x in tau], t),
-            "total_variation": sum(abs(tau[k] - tau[k - 1]) for k in range(1, len(tau))),
-            "total_variation_ss": sum(abs(tau[k] - tau[k - 1]) for k in ss[1:]),
-            "peak_abs": max(abs(x) for x in tau)}
+    for group, prefix in (("effort", f"{c}.tau."), ("effort_allocated", f"{alloc}.alloc.")):
+        if prefix + "X" in rows.dtype.names:
+            res[group] = {w: _effort([float(x) for x in rows[prefix + w]], t, ss) for w in "XMN"}
     for name in rows.dtype.names:
         if name.startswith(f"{c}.sat.") or (alloc and name.startswith(f"{alloc}.sat.")):
             res["saturation_time"][name] = sum(t[k] - t[k - 1] for k in range(1, len(t)) if rows[name][k])
@@ -153,9 +156,12 @@ def _check_recomputed(out, expect_keys):
         assert m["funnel"]["held"] == (sum(o["exits"].values()) == 0)
         for ch in "dot":
             np.testing.assert_allclose(m["funnel"]["peak_abs_xi"][ch], o["peak_abs_xi"][ch], rtol=1e-10)
-        for w in "XMN":
-            for k, v in o["effort"][w].items():
-                np.testing.assert_allclose(m["effort"][w][k], v, rtol=1e-10, atol=1e-12, err_msg=f"{key} {w} {k}")
+        assert ("effort_allocated" in m) == ("effort_allocated" in o)
+        for group in ("effort", "effort_allocated"):
+            for w, fig in o.get(group, {}).items():
+                for k, v in fig.items():
+                    np.testing.assert_allclose(m[group][w][k], v, rtol=1e-10, atol=1e-12,
+                                               err_msg=f"{key} {group} {w} {k}")
         assert set(m["saturation_time"]) == set(o["saturation_time"])
         for k, v in o["saturation_time"].items():
             np.testing.assert_allclose(m["saturation_time"][k], v, rtol=1e-10, atol=1e-12, err_msg=k)
@@ -196,6 +202,7 @@ def test_actuator_level_comparison_reports_time_in_saturation(fins_out):
         assert c["roles"]["allocator"] == "allocator"
         sat = c["metrics"]["saturation_time"]
         assert {"allocator.sat.n", "allocator.sat.delta_r", "allocator.sat.delta_s"} <= set(sat)
+        assert set(c["metrics"]["effort_allocated"]) == {"X", "M", "N"}
     assert rec["step"] == 0.01
 
 

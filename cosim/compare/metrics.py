@@ -38,7 +38,10 @@ samples; steady state: the samples with t >= ``steady_from``):
   ``int_sq`` = int tau^2 dt, ``total_variation`` = sum_k |tau_k - tau_{k-1}|
   (chattering; on the recorded samples, so a lower bound of the variation
   at the communication step when the recording is coarser), the same at
-  steady state, ``peak_abs`` = max |tau|;
+  steady state, ``peak_abs`` = max |tau|; on the controller's demand
+  ``tau.*`` (``effort``) and, with a wrench allocator in the loop, on the
+  wrench it expects from its saturated commands ``alloc.*``
+  (``effort_allocated``: what the fins and the propeller can give);
 - time in saturation [s] of each recorded Boolean flag (the allocator's
   ``sat.*``, the controller's own ``sat.*`` limits): sum over k >= 1 of
   flag_k (t_k - t_{k-1}).
@@ -156,6 +159,19 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
     return {"rms_ss": float(np.sqrt(np.mean(x * x))), "peak_ss": float(np.max(np.abs(x)))}
 
 
+def _effort(data: np.ndarray, t: np.ndarray, ss: np.ndarray, prefix: str, names: set[str]) -> dict[str, dict]:
+    effort = {}
+    for w in WRENCH:
+        if prefix + w not in names:
+            continue
+        tau = np.asarray(data[prefix + w], dtype=float)
+        effort[w] = {"int_abs": trapezoid(np.abs(tau), t), "int_sq": trapezoid(tau * tau, t),
+                     "total_variation": float(np.sum(np.abs(np.diff(tau)))),
+                     "total_variation_ss": float(np.sum(np.abs(np.diff(tau[ss])))) if ss.any() else None,
+                     "peak_abs": float(np.max(np.abs(tau)))}
+    return effort
+
+
 def _flag_time(t: np.ndarray, flag: np.ndarray) -> float:
     f = np.asarray(flag).astype(bool)
     return float(np.sum(np.diff(t)[f[1:]])) if len(t) > 1 else 0.0
@@ -185,7 +201,8 @@ def controller_metrics(data: np.ndarray, params: PpcParams, steady_from: float, 
     dict
         ``samples``, ``t_end``, ``errors`` (per e_d, e_o, e_t: ``rms_ss``,
         ``peak_ss``), ``iae_e_d``, ``settling_time`` (d, o, t),
-        ``effort`` (per X, M, N), ``saturation_time`` (per flag column),
+        ``effort`` (per X, M, N), ``effort_allocated`` (the same, of the
+        allocator's ``alloc.*``, if recorded), ``saturation_time`` (per flag column),
         ``funnel`` (``exits``, ``exits_below_rho_low``, ``first_exit_time``,
         ``peak_abs_xi``, ``held``).
     """
@@ -205,17 +222,9 @@ def controller_metrics(data: np.ndarray, params: PpcParams, steady_from: float, 
              "t": np.abs(err["e_t"]) <= params.rho_t_inf}
     out["settling_time"] = {ch: settling_time_into_band(t, bands[ch]) for ch in ORIENTATION_CHANNELS}
     names = set(data.dtype.names or ())
-    effort = {}
-    for w in WRENCH:
-        col = f"{roles.controller}.tau.{w}"
-        if col not in names:
-            continue
-        tau = np.asarray(data[col], dtype=float)
-        effort[w] = {"int_abs": trapezoid(np.abs(tau), t), "int_sq": trapezoid(tau * tau, t),
-                     "total_variation": float(np.sum(np.abs(np.diff(tau)))),
-                     "total_variation_ss": float(np.sum(np.abs(np.diff(tau[ss])))) if ss.any() else None,
-                     "peak_abs": float(np.max(np.abs(tau)))}
-    out["effort"] = effort
+    out["effort"] = _effort(data, t, ss, f"{roles.controller}.tau.", names)
+    if roles.allocator and f"{roles.allocator}.alloc.X" in names:  # what the actuators give, after saturation
+        out["effort_allocated"] = _effort(data, t, ss, f"{roles.allocator}.alloc.", names)
     if flags is None:
         prefixes = [f"{roles.controller}.sat."] + ([f"{roles.allocator}.sat."] if roles.allocator else [])
         flags = [n for n in data.dtype.names if any(n.startswith(pre) for pre in prefixes)]

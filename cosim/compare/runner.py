@@ -191,19 +191,20 @@ def markdown(rec: Mapping[str, Any]) -> str:
               "|---|---|---|---|---|---|---|"]
     for key, c in rec["controllers"].items():
         m = c["metrics"]
-        eff = m.get("effort") or {}
-        if not eff:
-            continue
-
-        def row(name: str, fmt: str = ".4g") -> str:
-            return ", ".join(_f(eff[w][name], fmt) for w in WRENCH if w in eff)
-
         sat = m.get("saturation_time") or {}
         sat_s = ", ".join(f"{k.split('.', 1)[1]} {v:.2f}" for k, v in sat.items()) or "-"
-        lines.append(f"| {key} | {row('int_abs')} | {row('int_sq')} | {row('total_variation')} "
-                     f"| {row('total_variation_ss')} | {row('peak_abs')} | {sat_s} |")
+        for label, eff in ((key, m.get("effort") or {}), (f"{key}, allocated", m.get("effort_allocated") or {})):
+            if not eff:
+                continue
+
+            def row(name: str, fmt: str = ".4g") -> str:
+                return ", ".join(_f(eff[w][name], fmt) for w in WRENCH if w in eff)
+
+            lines.append(f"| {label} | {row('int_abs')} | {row('int_sq')} | {row('total_variation')} "
+                         f"| {row('total_variation_ss')} | {row('peak_abs')} | {sat_s if label == key else ''} |")
     lines += ["", "Units: X in N, M and N in N m; int |tau| dt in N s or N m s; int tau^2 dt in N^2 s or "
-              "N^2 m^2 s. Sum |d tau| is taken on the recorded samples (every "
+              "N^2 m^2 s. \"allocated\": the wrench the allocator expects from its saturated commands "
+              "(alloc.*), against the controller's demand (tau.*). Sum |d tau| is taken on the recorded samples (every "
               f"{_f(rec['output_interval'] or rec['step'])} s).", ""]
     return "\n".join(lines)
 

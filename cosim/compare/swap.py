@@ -13,7 +13,7 @@ What changes with it:
 - the recording: patterns on the controller that match nothing in the new
   model are dropped (the master rejects them), and the columns the
   comparison needs are added (plant pose, reference, ``tau.*``, the
-  controller's ``err.*`` and ``sat.*``, the allocator's ``sat.*``).
+  controller's ``err.*`` and ``sat.*``, the allocator's ``sat.*`` and ``alloc.*``).
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ def swap_controller(system: System, model: str) -> System:
     wanted = [f"{roles.plant}.pose.*", f"{roles.reference}.ref.*", f"{c}tau.*"]
     wanted += [f"{c}{g}.*" for g in ("err", "sat") if any(n.startswith(f"{g}.") for n in names)]
     if roles.allocator:
-        wanted.append(f"{roles.allocator}.sat.*")
+        wanted += [f"{roles.allocator}.sat.*", f"{roles.allocator}.alloc.*"]
     record += [w for w in wanted if w not in record]
     comps = [new if x.name == old.name else x for x in system.components]
     return system.replace(name=f"{system.name}+{model}", components=comps, record=tuple(record))
