@@ -127,6 +127,8 @@ def recompute(rows: np.ndarray, funnels: dict, steady_from: float, roles: dict) 
                              "t": _settle(t, [abs(x) <= F["rho_t_inf"] for x in e_t])},
            "exits": {"d": _episodes(out_d), "o": _episodes(out_o), "t": _episodes(out_t)},
            "exits_below_rho_low": _episodes([x <= low for x in e_d]),
+           "exits_above_rho_d": _episodes([x >= _rho(F["rho_d_0"], F["rho_d_inf"], F["l_d"], tk)
+                                           for x, tk in zip(e_d, t)]),
            "peak_abs_xi": {"d": max(xi_d), "o": max(xi_o), "t": max(xi_t)},
            "effort": {}, "saturation_time": {}}
     for group, prefix in (("effort", f"{c}.tau."), ("effort_allocated", f"{alloc}.alloc.")):
@@ -153,6 +155,7 @@ def _check_recomputed(out, expect_keys):
         assert m["settling_time"] == o["settling_time"], key
         assert m["funnel"]["exits"] == o["exits"], key
         assert m["funnel"]["exits_below_rho_low"] == o["exits_below_rho_low"]
+        assert m["funnel"]["exits_above_rho_d"] == o["exits_above_rho_d"]
         assert m["funnel"]["held"] == (sum(o["exits"].values()) == 0)
         for ch in "dot":
             np.testing.assert_allclose(m["funnel"]["peak_abs_xi"][ch], o["peak_abs_xi"][ch], rtol=1e-10)
@@ -274,3 +277,16 @@ def test_exit_and_settling_counters():
 def test_bad_controller_list_is_a_usage_error(capsys):
     assert cli_main(["compare", "paper", "--controllers", "ppc,mpc"]) == 2
     assert "choose from ppc, los-pid" in capsys.readouterr().err
+
+
+def test_perturbed_plants_are_the_slender_ones_of_the_campaigns_factors():
+    """24 single scalings and 4 group corners of the 215-kg torpedo (m_u = 215, m_v = m_w = 265):
+    only m_u x2 (430 > 265) and m_v, m_w x0.5 (132.5 < 215) leave the slender class."""
+    from cosim.compare.plants import plant_cases
+
+    cases, dropped = plant_cases()
+    assert dropped == ["m_u x2", "m_v x0.5", "m_w x0.5"]
+    assert len(cases) == 1 + 24 + 4 - 3 and cases[0] == ("nominal", {})
+    corners = dict(cases)["masses x2, dampings x0.5"]
+    assert corners["m_u"] == 430.0 and corners["m_v"] == 530.0 and corners["X_u"] == -35.0
+    assert dict(cases)["N_r x2"] == {"N_r": -100.0}

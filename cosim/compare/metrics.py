@@ -33,7 +33,8 @@ samples; steady state: the samples with t >= ``steady_from``):
   the rho_inf band to the end (e_d <= rho_d_inf; |e_o| <= rho_o_inf;
   |e_t| <= rho_t_inf); None if the last sample is outside it.  Being closer
   than rho_low is inside the band here (it is never worse tracking), but it
-  is a funnel exit (``exits_below_rho_low``);
+  is a funnel exit (``exits_below_rho_low``; ``exits_above_rho_d`` counts
+  the others, e_d >= rho_d(t): the position bound a controller must keep);
 - per wrench channel X [N], M, N [N m]: ``int_abs`` = int |tau| dt,
   ``int_sq`` = int tau^2 dt, ``total_variation`` = sum_k |tau_k - tau_{k-1}|
   (chattering; on the recorded samples, so a lower bound of the variation
@@ -203,7 +204,7 @@ def controller_metrics(data: np.ndarray, params: PpcParams, steady_from: float, 
         ``peak_ss``), ``iae_e_d``, ``settling_time`` (d, o, t),
         ``effort`` (per X, M, N), ``effort_allocated`` (the same, of the
         allocator's ``alloc.*``, if recorded), ``saturation_time`` (per flag column),
-        ``funnel`` (``exits``, ``exits_below_rho_low``, ``first_exit_time``,
+        ``funnel`` (``exits``, ``exits_below_rho_low``, ``exits_above_rho_d``, ``first_exit_time``,
         ``peak_abs_xi``, ``held``).
     """
     t = np.asarray(data["time"], dtype=float)
@@ -237,6 +238,7 @@ def controller_metrics(data: np.ndarray, params: PpcParams, steady_from: float, 
     peak = {ch: float(np.max(np.abs(xi[ch]))) for ch in ORIENTATION_CHANNELS}
     n_exits = {ch: exits(outside[ch]) for ch in ORIENTATION_CHANNELS}
     out["funnel"] = {"exits": n_exits, "exits_below_rho_low": exits(err["e_d"] <= params.rho_low),
+                     "exits_above_rho_d": exits(err["e_d"] >= rho["d"]),
                      "first_exit_time": first, "peak_abs_xi": {k: (v if math.isfinite(v) else None)
                                                                for k, v in peak.items()},
                      "held": bool(all(n == 0 for n in n_exits.values()))}

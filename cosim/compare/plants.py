@@ -76,6 +76,7 @@ def row(m: Mapping[str, Any]) -> dict[str, Any]:
     fu = m["funnel"]
     out["held"] = fu["held"]
     out["exits"] = sum(fu["exits"].values())
+    out["exits_above_rho_d"] = fu["exits_above_rho_d"]
     out["first_exit"] = min((v for v in fu["first_exit_time"].values() if v is not None), default=None)
     out["e_d_rms_ss"] = m["errors"]["e_d"]["rms_ss"]
     out["e_d_peak_ss"] = m["errors"]["e_d"]["peak_ss"]
@@ -205,7 +206,7 @@ def markdown(rec: Mapping[str, Any]) -> str:
     plants = list(dict.fromkeys(r["plant"] for r in rec["rows"]))
     head = ["plant"]
     for k in ctrls:
-        head += [f"{k}: funnel (exits)", f"{k}: e_d RMS / peak [m]", f"{k}: int \\|X\\|, \\|M\\|, \\|N\\| dt"]
+        head += [f"{k}: funnel (exits; e_d >= rho_d)", f"{k}: e_d RMS / peak [m]", f"{k}: int \\|X\\|, \\|M\\|, \\|N\\| dt"]
     lines = [f"# {rec['scenario']}: perturbed slender plants, same gains",
              "",
              f"{rec['stop_time']:g} s at h = {rec['step']:g} s; steady state from t = {rec['steady_from']:.1f} s; "
@@ -222,17 +223,22 @@ def markdown(rec: Mapping[str, Any]) -> str:
                 continue
             own = f" [{r['own_violations']}]" if "own_violations" in r else ""
             lost = "" if r.get("completed") else f", stopped at {_f(r.get('t_end'), '.1f')} s"
-            cells.append(f"{'held' if r.get('held') else 'exit'} ({r.get('exits', '-')}){own}{lost}")
+            cells.append(f"{'held' if r.get('held') else 'exit'} ({r.get('exits', '-')}; "
+                         f"{r.get('exits_above_rho_d', '-')}){own}{lost}")
             cells.append(f"{_f(r.get('e_d_rms_ss'), '.4f')} / {_f(r.get('e_d_peak_ss'), '.4f')}")
             cells.append(", ".join(_f(r.get(f'int_abs_{w}'), '.4g') for w in "XMN"))
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "| controller | plants | funnel held | completed | e_d RMS < 0.1 m at steady state |",
-              "|---|---|---|---|---|"]
+    lines += ["", "| controller | plants | completed | d, o, t funnels held | e_d < rho_d(t) throughout "
+              "| own count 0 (PPC, six channels, every step) | e_d RMS < 0.1 m at steady state |",
+              "|---|---|---|---|---|---|---|"]
     for k in ctrls:
         rs = [r for r in rec["rows"] if r["controller"] == k]
         held = sum(1 for r in rs if r.get("held"))
         done = sum(1 for r in rs if r.get("completed"))
         tight = sum(1 for r in rs if (r.get("e_d_rms_ss") is not None and r["e_d_rms_ss"] < 0.1))
-        lines.append(f"| {k} | {len(rs)} | {held} | {done} | {tight} |")
+        bound = sum(1 for r in rs if r.get("completed") and r.get("exits_above_rho_d") == 0)
+        own = (str(sum(1 for r in rs if r.get("own_violations") == 0))
+               if any("own_violations" in r for r in rs) else "-")
+        lines.append(f"| {k} | {len(rs)} | {done} | {held} | {bound} | {own} | {tight} |")
     lines += ["", f"Wall time {rec['wall_time_s']:.0f} s with {rec['workers']} worker processes.", ""]
     return "\n".join(lines)
