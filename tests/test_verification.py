@@ -174,7 +174,8 @@ def test_strict_funnel_exit_is_returned_not_raised(fmu_dir):
     spec = RunSpec("paper", "jacobi", 16 * GRID, 1e-3, 1.0, strict=True, mode="funnel")
     o = execute(spec, str(fmu_dir))
     assert not o.completed and not o.holds and o.error is None
-    assert o.exit_channel == "r" and o.exit_xi >= 1.0
+    # from data, not log text: the channel nearest its bound at the last recorded point before the exit
+    assert o.exit_channel == "r" and 0.9 < o.exit_xi < 1.0
     assert 0.0 < o.exit_time < 0.5 and o.t_reached <= o.exit_time
     assert o.margin is None and "LEFT THE FUNNEL" in o.status()
     ok = execute(RunSpec("paper", "gauss-seidel", 1e-3, 1e-3, 1.0, strict=True, mode="funnel"), str(fmu_dir))
