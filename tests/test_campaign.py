@@ -213,11 +213,14 @@ def test_worker_rows_for_pass_funnel_exit_init_failure_and_invalid(paper_system)
     # rho_r(0) = 4 lowers the first yaw torque and the loop leaves the yaw-rate funnel (README)
     row = C._worker(_task(paper_system, {"controller.rho_r_0": 4.0}))
     assert row["outcome"] == "funnel-exit" and row["violations"] >= 1
-    assert row["first_exit_source"] == "log" and "r" in row["first_exit_channels"].split("+")
+    # read from the recorded xi.* (data, not the log text), to the recording interval of 10 ms
+    assert row["first_exit_source"] == "recording" and "r" in row["first_exit_channels"].split("+")
     assert 0.05 < row["first_exit_t"] < 0.3 and row["peak_r"] >= 1.0
     strict = C._worker(_task(paper_system, {"controller.rho_r_0": 4.0, "controller.strict": True}))
     assert strict["outcome"] == "funnel-exit" and "strict = true" in strict["error"]
-    assert strict["first_exit_t"] == pytest.approx(row["first_exit_t"])
+    assert strict["first_exit_source"] == "strict" and strict["first_exit_channels"] == "r"
+    # the strict stop is the exact communication point; the recording sees it within one interval
+    assert 0.0 <= row["first_exit_t"] - strict["first_exit_t"] < 0.01 + 1e-9
     # an inadmissible start: the surge axis points away from the reference (Assumption 1b)
     bad = C._worker(_task(paper_system, C.run_overrides(paper_system, {"initial.yaw": -90.0})))
     assert bad["outcome"] == "init-failed" and "Assumption 1b" in bad["error"] and bad["steps"] == 0
@@ -264,7 +267,7 @@ def test_a_worker_that_dies_is_a_crashed_row_and_the_campaign_goes_on(paper_syst
     C._execute(tasks, 2, rows.append)
     by = {r["run"]: r for r in rows}
     assert sorted(by) == [0, 1, 2]
-    assert by[1]["outcome"] == "crashed" and "died twice" in by[1]["error"]
+    assert by[1]["outcome"] == "crashed" and "died 2 time(s)" in by[1]["error"] and "exit code 3" in by[1]["error"]
     assert by[0]["outcome"] == by[2]["outcome"] == "invalid"
 
 

@@ -1,0 +1,99 @@
+"""Campaign runs on a ``dask.distributed`` cluster (``--dask ADDRESS`` or ``--dask local``).
+
+Nothing depends on a shared filesystem: the campaign's FMUs (``out/fmus``)
+are sent once to every worker as bytes (``Client.scatter(..., broadcast=True)``),
+and each worker process writes them once into its own temporary folder;
+each task carries its system, overrides and settings (the spec, reduced to
+what a run needs).  Results stream back with ``as_completed``, so the parent
+writes rows, resume and Parquet exactly as with the process pool.
+
+Workers must have this package installed (same versions: the manifest
+records the parent's).  Start a cluster on other machines with::
+
+    dask scheduler                      # on one machine; prints tcp://HOST:8786
+    dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1   # on each worker machine
+
+``--nthreads 1``: pythonfmu FMUs share one interpreter per process, so a
+worker process runs one run at a time (findings.md section 4).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+__all__ = ["execute_on_dask", "run_on_worker"]
+
+_LOCAL: dict[str, str] = {}
+
+
+def _local_fmu_dir(fmus: Mapping[str, bytes]) -> str:
+    """This worker process's copy of the FMUs (written once per content)."""
+    key = hashlib.sha256(b"".join(hashlib.sha256(v).digest() for _, v in sorted(fmus.items()))).hexdigest()[:16]
+    d = _LOCAL.get(key)
+    if d is None or not os.path.isdir(d):
+        d = tempfile.mkdtemp(prefix=f"cosim-dask-fmus-{key}-")
+        for name, data in fmus.items():
+            tmp = os.path.join(d, name + ".tmp")
+            with open(tmp, "wb") as f:
+                f.write(data)
+            os.replace(tmp, os.path.join(d, name))
+        _LOCAL[key] = d
+    return d
+
+
+def run_on_worker(fmus: Mapping[str, bytes], task: dict[str, Any]) -> dict[str, Any]:
+    """One campaign run on a Dask worker (the FMUs from ``fmus``)."""
+    from .run import _worker
+
+    local = _local_fmu_dir(fmus)
+    task = dict(task, system=task["system"].replace(fmu_dir=Path(local)))
+    return _worker(task)
+
+
+def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
+                    on_row: Callable[[dict[str, Any]], None], fmu_dir: Path) -> None:
+    """Run the tasks on a Dask cluster, ``on_row`` as each finishes.
+
+    Parameters
+    ----------
+    address
+        ``"local"``: a ``LocalCluster`` of ``workers`` processes with one
+        thread each, closed at the end; else a scheduler address
+        (``tcp://host:8786``).
+    fmu_dir
+        The campaign's FMUs, sent to the workers as bytes.
+    """
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - the extra is part of [test]
+        raise RuntimeError("--dask needs dask.distributed: pip install 'auv-ppc-cosim[dask]'") from exc
+    from .run import _crashed_row, _short
+
+    fmus = {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(address)
+    futures = []
+    try:
+        shipped = client.scatter([fmus], broadcast=True)[0]
+        futures = [client.submit(run_on_worker, shipped, t, key=f"cosim-run-{t['run']}-{os.getpid()}", pure=False,
+                                 priority=-t["run"], retries=1) for t in tasks]
+        runs = {f.key: t["run"] for f, t in zip(futures, tasks)}
+        for fut in as_completed(futures):
+            try:
+                on_row(fut.result())
+            except Exception as exc:  # the task failed twice on the cluster (a worker died, or it raised)
+                on_row(_crashed_row(runs[fut.key], _short(f"dask: {type(exc).__name__}: {exc}")))
+    finally:
+        for f in futures:
+            f.cancel()
+        client.close()
+        if cluster is not None:
+            cluster.close()

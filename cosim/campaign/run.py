@@ -1,0 +1,582 @@
+"""Campaign runs: one run (worker side), the table's columns, the campaign
+(parent side: manifest, resume, signals, pool or Dask), and replay.
+
+Run i is the base system with the overrides of its draw (:func:`.targets.sample`);
+it is co-simulated by :func:`cosim.engine.master.run` in a worker of the shared
+pool (:mod:`cosim.pool`) or on a Dask cluster (:mod:`.dask_backend`), and reduced
+to one row (:func:`_metrics`).  Rows stream into :class:`.store.Store` as they
+finish, in whatever order.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import shutil
+import signal
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from ..exits import CHANNELS, first_exit, is_strict_exit
+from ..pool import Crash, Failure, Pool
+from .spec import MAX_ERROR_CHARS, CampaignSpec, CampaignSpecError, _default_out
+from .store import MANIFEST, CampaignStateError, ColumnSpec, Store, manifest_differences, versions
+from .targets import _param, _roles, _variables, base_system, check_spec, plausibility, run_overrides, sample
+
+log = logging.getLogger("cosim.campaign")
+
+__all__ = ["CampaignResult", "CampaignInterrupted", "run_campaign", "replay", "METRIC_COLUMNS", "TIMING_COLUMNS",
+           "columns_of"]
+
+#: Columns that measure the machine, not the run: excluded when two tables are compared.
+TIMING_COLUMNS = ("wall_s", "setup_s", "pid")
+
+#: (name, Arrow type, unit) of the figures of merit of a row.
+METRIC_SPEC: tuple[tuple[str, str, str], ...] = (
+    ("class", "string", ""), ("outcome", "string", ""),
+    *((f"peak_{c}", "float64", "1") for c in CHANNELS),
+    ("peak_max", "float64", "1"), ("margin", "float64", "1"), ("worst_channel", "string", ""),
+    ("violations", "int64", ""), ("first_exit_t", "float64", "s"), ("first_exit_channels", "string", ""),
+    ("first_exit_source", "string", ""), ("ss_from", "float64", "s"), ("e_d_min", "float64", "m"),
+    ("e_d_max", "float64", "m"), ("e_d_final", "float64", "m"), ("max_abs_p", "float64", "rad/s"),
+    ("max_abs_u", "float64", "m/s"), ("max_abs_v", "float64", "m/s"), ("max_abs_w", "float64", "m/s"),
+    ("t_end", "float64", "s"), ("steps", "int64", ""), ("wall_s", "float64", "s"), ("setup_s", "float64", "s"),
+    ("pid", "int64", ""), ("error", "string", ""))
+METRIC_COLUMNS = [n for n, _, _ in METRIC_SPEC]
+
+
+class CampaignInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM during a campaign; every finished row was kept."""
+
+    def __init__(self, signum: int, kept: int = 0, total: int = 0):
+        super().__init__(f"campaign interrupted by signal {signum}")
+        self.signum, self.kept, self.total = signum, kept, total
+
+
+@dataclass
+class CampaignResult:
+    """Rows (in run order), the summary and the files written."""
+
+    spec: CampaignSpec
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    out_dir: Path
+    files: list[Path]
+
+
+# --------------------------------------------------------------------------- one run (worker side)
+
+
+def _short(text: str) -> str:
+    text = " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
+    return text if len(text) <= MAX_ERROR_CHARS else text[:MAX_ERROR_CHARS] + " ..."
+
+
+def _metrics(data: np.ndarray, ctrl: str, plant: str, step: float, steady_from: float | None,
+             controller_params: Mapping[str, Any], error: Any = None) -> dict[str, Any]:
+    """Figures of merit of one (possibly partial) recorded run."""
+    row: dict[str, Any] = {}
+    names = data.dtype.names or ()
+    n = len(data)
+    row["t_end"] = float(data["time"][-1]) if n else None
+    for ch in CHANNELS:
+        col = f"{ctrl}.xi_peak.{ch}"
+        row[f"peak_{ch}"] = float(data[col][-1]) if n and col in names else None
+    peaks = {ch: row[f"peak_{ch}"] for ch in CHANNELS if row[f"peak_{ch}"] is not None}
+    if peaks:
+        worst = max(peaks, key=lambda c: (peaks[c] if math.isfinite(peaks[c]) else math.inf))
+        row["peak_max"], row["worst_channel"] = peaks[worst], worst
+        row["margin"] = 1.0 - peaks[worst]
+    else:
+        row["peak_max"] = row["worst_channel"] = row["margin"] = None
+    vcol = f"{ctrl}.funnel.violations"
+    row["violations"] = int(data[vcol][-1]) if n and vcol in names else None
+    row["first_exit_t"] = row["first_exit_channels"] = row["first_exit_source"] = None
+    ex = first_exit(data, ctrl, step)
+    if ex is not None:
+        row["first_exit_t"], row["first_exit_channels"], row["first_exit_source"] = ex.time, ex.label, ex.source
+    elif error is not None and is_strict_exit(error, ctrl):
+        # the discarded step is not recorded: its time from the error (data), the
+        # channel nearest its bound at the last recorded point
+        last = {ch: abs(float(data[f"{ctrl}.xi.{ch}"][-1])) for ch in CHANNELS
+                if n and f"{ctrl}.xi.{ch}" in names}
+        row["first_exit_t"] = float(error.time)
+        row["first_exit_channels"] = max(last, key=last.get) if last else None
+        row["first_exit_source"] = "strict"
+    row["ss_from"] = row["e_d_min"] = row["e_d_max"] = row["e_d_final"] = None
+    if n:
+        t = data["time"]
+        if steady_from is None:
+            from auvppc.control import PpcParams
+
+            from ..analysis import settling_time
+
+            cp = {k: v for k, v in controller_params.items() if k != "strict"}
+            t_settle = settling_time(PpcParams(**cp))
+            t0, t1 = float(t[0]), float(t[-1])
+            ss = t_settle if t_settle <= t1 else t0 + 0.75 * (t1 - t0)
+        else:
+            ss = steady_from
+        mask = t >= ss - 1e-9
+        ecol = f"{ctrl}.err.e_d"
+        if ecol in names and mask.any():
+            e = data[ecol][mask]
+            row.update(ss_from=float(ss), e_d_min=float(e.min()), e_d_max=float(e.max()), e_d_final=float(e[-1]))
+    for s in ("u", "v", "w", "p"):
+        col = f"{plant}.nu.{s}"
+        row[f"max_abs_{s}"] = float(np.max(np.abs(data[col]))) if n and col in names else None
+    return row
+
+
+def _record_patterns(ctrl: str, plant: str) -> tuple[str, ...]:
+    return (f"{ctrl}.xi_peak.*", f"{ctrl}.funnel.*", f"{ctrl}.xi.*", f"{ctrl}.err.e_d", f"{plant}.nu.*")
+
+
+def _prepare(task: Mapping[str, Any]):
+    """The run's system, with its recording (every ``record_interval``, or every step for replay)."""
+    from ..engine.system import apply_overrides
+
+    system = apply_overrides(task["system"], task["overrides"])
+    ctrl, plant = task["controller"], task["plant"]
+    m = max(1, int(round(task["record_interval"] / system.step)))
+    if task.get("full"):
+        system = system.replace(output_interval=system.step, record=("*",))
+    else:
+        system = system.replace(output_interval=m * system.step, record=_record_patterns(ctrl, plant))
+    return system, m
+
+
+def _worker(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one perturbed system; never raises (a failure is a row).
+
+    With ``task["full"]`` (replay) every step and every variable is
+    recorded, the figures come from every ``record_interval``-th row (the
+    campaign's samples, so they are bitwise the campaign's), and the
+    ``Result`` is returned as ``row["_result"]``.
+    """
+    from ..engine.errors import CosimError, SystemDescriptionError
+    from ..engine.master import run
+
+    t0 = time.perf_counter()
+    if task.get("_test_exit") is not None:  # test hook: a worker that dies (tests/test_campaign.py)
+        os._exit(int(task["_test_exit"]))
+    row: dict[str, Any] = {"run": task["run"], "pid": os.getpid()}
+    ctrl, plant = task["controller"], task["plant"]
+    try:
+        system, m = _prepare(task)
+        cp = dict(system.component(ctrl).parameters)
+        try:
+            result = run(system)
+            error = None
+        except CosimError as exc:
+            result, error = exc.result, exc
+        data = result.data if result is not None else np.zeros(0, dtype=[("time", float)])
+        if task.get("full"):
+            data = data[::m]
+        row.update(_metrics(data, ctrl, plant, system.step, task["steady_from"], cp, error))
+        row["steps"] = int(result.steps) if result is not None else 0
+        row["setup_s"] = (result.timings or {}).get("setup") if result is not None else None
+        if error is None:
+            failed = (row["violations"] or 0) > 0 or (row["peak_max"] is not None and row["peak_max"] >= 1.0)
+            row["outcome"] = "funnel-exit" if failed else "pass"
+        else:
+            row["error"] = _short(str(error))
+            if error.call != "fmi2DoStep" and row["steps"] == 0:
+                row["outcome"] = "init-failed"
+            elif is_strict_exit(error, ctrl):
+                row["outcome"] = "funnel-exit"
+            else:
+                row["outcome"] = "sim-failed"
+        if task.get("full"):
+            row["_result"] = result
+    except SystemDescriptionError as exc:
+        row.update(outcome="invalid", error=_short(str(exc)))
+    except Exception as exc:  # a bug: keep the text, lose nothing else
+        row.update(outcome="error", error=_short(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _crashed_row(run: int, why: Any) -> dict[str, Any]:
+    return {"run": run, "outcome": "crashed", "wall_s": None, "error": _short(str(why))}
+
+
+def _execute(tasks: list[dict[str, Any]], workers: int, on_row: Callable[[dict[str, Any]], None]) -> None:
+    """Run the tasks on the shared pool, at most ``workers`` in flight, by run
+    index; a worker that dies is retried once, and a second death is a
+    ``crashed`` row.  Leaving by an exception (an interruption) terminates
+    the workers."""
+    with Pool(workers, retries=1) as pool:
+        for t in tasks:
+            pool.submit(t["run"], _worker, (t,), priority=t["run"])
+        for run, value in pool.results():
+            if isinstance(value, Crash):
+                on_row(_crashed_row(run, f"{value} (the second time in a fresh worker)"))
+            elif isinstance(value, Failure):
+                on_row({"run": run, "outcome": "error", "error": _short(f"{value}\n{value.traceback}")})
+            else:
+                on_row(value)
+
+
+# --------------------------------------------------------------------------- columns
+
+
+def _param_columns(spec: CampaignSpec) -> list[str]:
+    cols: list[str] = []
+    for p in spec.parameters:
+        if p.is_scale:
+            cols.append(f"scale:{p.name}")
+        elif p.is_offset:
+            cols.append(f"offset:{p.name}")
+        cols += [tg for tg in p.targets if tg not in cols]
+    return cols
+
+
+def columns_of(spec: CampaignSpec, system) -> ColumnSpec:
+    """The table's columns: run, the draws, (Munk ratios), (redraw counts), the figures."""
+    from .spec import VIRTUAL
+
+    cols: list[tuple[str, str, str]] = [("run", "int64", "")]
+    for p in spec.parameters:
+        if p.is_scale:
+            cols.append((f"scale:{p.name}", "float64", "1"))
+        elif p.is_offset:
+            cols.append((f"offset:{p.name}", "float64", _unit(system, p.targets[0], VIRTUAL)))
+        for tg in p.targets:
+            if any(c[0] == tg for c in cols):
+                continue
+            if p.kind == "integers":
+                t = "int64"
+            elif p.kind == "choice":
+                vals = p.values or ()
+                t = ("bool" if all(isinstance(v, bool) for v in vals) else
+                     "int64" if all(isinstance(v, int) and not isinstance(v, bool) for v in vals) else
+                     "string" if any(isinstance(v, str) for v in vals) else "float64")
+            else:
+                t = "float64"
+            cols.append((tg, t, _unit(system, tg, VIRTUAL)))
+    if "munk" in spec.report:
+        cols += [("m_u/m_v", "float64", "1"), ("m_u/m_w", "float64", "1"), ("munk_ratio", "float64", "1")]
+    cols += [(f"redraws_{r}", "int64", "") for r in spec.require]
+    cols += list(METRIC_SPEC)
+    return ColumnSpec(cols)
+
+
+def _unit(system, target: str, virtual: Mapping[str, str]) -> str:
+    if target in virtual:
+        return virtual[target]
+    if target in ("system.step", "system.stop_time"):
+        return "s"
+    comp, _, var = target.partition(".")
+    try:
+        v = _variables(system, comp).get(var)
+        return (v.unit or getattr(v.declaredType, "unit", None) or "") if v is not None else ""
+    except Exception:
+        return ""
+
+
+# --------------------------------------------------------------------------- the campaign (parent side)
+
+
+def _fmu_snapshot(system, dest: Path) -> dict[str, str]:
+    """Copy the system's bare-named FMUs to ``dest`` (one consistent set for the
+    whole campaign, whatever is rebuilt meanwhile; also what replay and Dask
+    workers use); their SHA-256 build stamps by model."""
+    from ..build import stamp_of
+
+    dest.mkdir(parents=True, exist_ok=True)
+    stamps = {}
+    for c in system.components:
+        if not c.is_bare:
+            continue
+        src = system.resolve_fmu(c)
+        st = stamp_of(src) or {}
+        have = stamp_of(dest / src.name) if (dest / src.name).exists() else None
+        if have is None or have.get("sha256") != st.get("sha256"):
+            tmp = dest / (src.name + ".tmp")
+            shutil.copy2(src, tmp)
+            os.replace(tmp, dest / src.name)
+        stamps[c.fmu] = st.get("sha256", "unknown")
+    return stamps
+
+
+def _current_stamps(system) -> dict[str, str]:
+    from ..build import stamp_of
+
+    return {c.fmu: (stamp_of(system.resolve_fmu(c)) or {}).get("sha256", "unknown")
+            for c in system.components if c.is_bare}
+
+
+def _manifest(spec: CampaignSpec, stamps: Mapping[str, str]) -> dict[str, Any]:
+    d = spec.as_dict()
+    d.pop("workers", None)  # how many workers ran it does not change a row
+    d.pop("source", None)
+    return {"format": 1, "spec": d, "seed": spec.seed, "runs": spec.n_runs, "fmu_sha256": dict(stamps),
+            "versions": versions()}
+
+
+class _Signals:
+    """SIGINT and SIGTERM raise :class:`CampaignInterrupted` in the main thread."""
+
+    def __enter__(self):
+        self.old = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self.old[s] = signal.signal(s, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum, frame):
+        raise CampaignInterrupted(signum)
+
+    def __exit__(self, *exc):
+        for s, h in self.old.items():
+            signal.signal(s, h)
+
+
+def _plan(spec: CampaignSpec, fmu_dir):
+    from ..build import ensure_built
+    from ..engine.system import validate
+
+    if fmu_dir is None:
+        fmu_dir = ensure_built()
+    system = base_system(spec, fmu_dir=fmu_dir)
+    problems = validate(system)
+    if problems:
+        raise CampaignSpecError([f"{spec.source}: base system: {p}" for p in problems])
+    problems = check_spec(spec, system)
+    if spec.n_runs < 1:
+        problems.append(f"{spec.source}: the campaign has no run")
+    if problems:
+        raise CampaignSpecError(problems)
+    roles = _roles(system)
+    if "PpcController" not in roles or "AuvPlant" not in roles:
+        raise CampaignSpecError([f"{spec.source}: the scenario needs a PpcController and an AuvPlant component"])
+    return system, roles
+
+
+def _tasks(spec: CampaignSpec, system, base, roles, indices: Sequence[int]):
+    """Prefilled row info and worker tasks for the runs ``indices``."""
+    from ..engine.system import apply_overrides
+
+    plant = roles["AuvPlant"]
+    infos, tasks, prefilled = {}, [], []
+    for r in sample(spec, system, indices):
+        i = r["run"]
+        info: dict[str, Any] = {"run": i}
+        for p in spec.parameters:
+            if p.is_scale:
+                info[f"scale:{p.name}"] = r["draws"][p.name]
+            elif p.is_offset:
+                info[f"offset:{p.name}"] = r["draws"][p.name]
+        info.update(r["values"])
+        info.update({f"redraws_{k}": v for k, v in r["redraws"].items()})
+        over = run_overrides(system, r["values"])
+        try:
+            sysi = apply_overrides(base, over)
+            info["class"] = plausibility(sysi)
+            if "munk" in spec.report:
+                pp = sysi.component(plant).parameters
+                mu = float(pp.get("m_u", _param(sysi, plant, "m_u")))
+                info["m_u/m_v"] = mu / float(pp.get("m_v", _param(sysi, plant, "m_v")))
+                info["m_u/m_w"] = mu / float(pp.get("m_w", _param(sysi, plant, "m_w")))
+                info["munk_ratio"] = max(info["m_u/m_v"], info["m_u/m_w"])
+        except Exception as exc:  # should not happen after check_spec; record, do not lose the campaign
+            prefilled.append({**info, "outcome": "invalid", "error": _short(str(exc))})
+            continue
+        infos[i] = info
+        tasks.append({"run": i, "system": base, "overrides": over, "controller": roles["PpcController"],
+                      "plant": plant, "record_interval": spec.record_interval, "steady_from": spec.steady_from})
+    return infos, tasks, prefilled
+
+
+def _is_empty(out: Path) -> bool:
+    return not out.exists() or not any(out.iterdir())
+
+
+def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_dir: str | Path | None = None,
+                 progress: Callable[[dict[str, Any], int, int], None] | None = None, resume: bool = False,
+                 overwrite: bool = False, dask: str | None = None) -> CampaignResult:
+    """Run a campaign; write the rows, campaign.parquet, campaign.csv, manifest.json,
+    summary.json, campaign.md and figures.
+
+    Parameters
+    ----------
+    spec
+        The campaign (:func:`load_spec`, :func:`parse_spec`).
+    out_dir
+        Output directory; default ``<home>/campaigns/<name>``.  It must be
+        empty or absent, unless ``resume`` or ``overwrite``.
+    fmu_dir
+        Where the scenario's bare FMU names resolve (default: the project's,
+        built if missing or outdated).  The FMUs are copied to ``out/fmus``
+        at the start, so a rebuild during the campaign does not mix versions.
+    progress
+        Called as ``progress(row, done, total)`` after each run.
+    resume
+        Continue an interrupted campaign in ``out_dir``: refuse if its
+        manifest differs (naming each difference), run exactly the missing
+        run indices.
+    overwrite
+        Remove a previous campaign's files in ``out_dir`` first.
+    dask
+        ``None`` (the process pool), ``"local"`` (a ``LocalCluster`` of
+        ``spec.workers`` processes) or a scheduler address.
+
+    Raises
+    ------
+    CampaignSpecError
+        Before any run, for every problem of the spec.
+    CampaignStateError
+        If ``out_dir`` holds something and neither flag allows it, or the
+        manifest does not match.
+    CampaignInterrupted
+        On SIGINT or SIGTERM, after every finished row and the reports were written.
+    """
+    from .report import write_reports
+
+    system, roles = _plan(spec, fmu_dir)
+    out = Path(out_dir) if out_dir is not None else _default_out() / spec.name
+    new_manifest = _manifest(spec, _current_stamps(system))
+    if not _is_empty(out):
+        if resume:
+            if not (out / MANIFEST).exists():
+                raise CampaignStateError(f"{out}: --resume: no {MANIFEST} (not a campaign folder, or one "
+                                         f"written before manifests); use --overwrite to start again")
+            old = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+            diff = manifest_differences(old, new_manifest)
+            if diff:
+                raise CampaignStateError(f"{out}: --resume refused: the campaign differs from the one in "
+                                         f"{MANIFEST}:\n  " + "\n  ".join(diff)
+                                         + "\n  (run it again with the same spec, FMUs and packages, or use "
+                                           "--overwrite / another --out)")
+        elif overwrite:
+            Store.clear(out)
+        else:
+            raise CampaignStateError(f"{out} is not empty (a previous campaign?); use --resume to continue it, "
+                                     f"--overwrite to replace it, or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    columns = columns_of(spec, system)
+    stamps = _fmu_snapshot(system, out / "fmus")
+    (out / MANIFEST).write_text(json.dumps(new_manifest, indent=1, default=str), encoding="utf-8")
+    base = system.replace(fmu_dir=out / "fmus")
+    store = Store(out, columns, new_manifest)
+    rows: dict[int, dict[str, Any]] = store.done() if resume else {}
+    missing = [i for i in range(spec.n_runs) if i not in rows]
+    load0 = os.getloadavg()
+    wall0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%d %H:%M:%S")
+    infos, tasks, prefilled = _tasks(spec, system, base, roles, missing)
+    store.open_csv(rows)
+    total = spec.n_runs
+    interrupted: CampaignInterrupted | None = None
+
+    def on_row(res: dict[str, Any]) -> None:
+        row = store.add({**infos.get(res["run"], {}), **res})
+        rows[row["run"]] = row
+        if progress is not None:
+            progress(row, len(rows), total)
+
+    try:
+        with _Signals():
+            for row in prefilled:
+                on_row(row)
+            if dask is None:
+                _execute(tasks, spec.workers, on_row)
+            else:
+                from .dask_backend import execute_on_dask
+
+                execute_on_dask(tasks, dask, spec.workers, on_row, out / "fmus")
+    except CampaignInterrupted as exc:
+        interrupted = exc
+    except KeyboardInterrupt:
+        interrupted = CampaignInterrupted(signal.SIGINT)
+    files = store.finish(rows)
+    wall = time.perf_counter() - wall0
+    ordered = [rows[i] for i in sorted(rows)]
+    extra = dict(started=started, load_average_start=list(load0), load_average_end=list(os.getloadavg()),
+                 fmu_sha256=stamps, columns=columns.names, resumed=bool(resume), backend=dask or "process-pool",
+                 units=columns.units)
+    files += write_reports(spec, ordered, out, wall, system, extra)
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    if interrupted is not None:
+        interrupted.kept, interrupted.total = len(rows), total
+        raise interrupted
+    return CampaignResult(spec, ordered, summary, out, sorted(set(files)))
+
+
+# --------------------------------------------------------------------------- replay
+
+
+@dataclass
+class ReplayResult:
+    """A run re-simulated alone: its row, the campaign's row and whether they agree."""
+
+    run: int
+    row: dict[str, Any]
+    campaign_row: dict[str, Any] | None
+    differences: list[str]
+    out_dir: Path
+    files: list[Path]
+
+
+def replay(spec: CampaignSpec, out_dir: str | Path, run: int, fmu_dir: str | Path | None = None) -> ReplayResult:
+    """Re-simulate run ``run`` of the campaign in ``out_dir`` alone, with its full
+    recording (every step, every variable) and figures, into ``out_dir/replay-<run>/``.
+
+    The figures of merit are computed from the campaign's samples of the full
+    recording, so they are bitwise those of the campaign's row; ``differences``
+    lists any column (timings excluded) that is not.
+    """
+    out = Path(out_dir)
+    if (out / "fmus").is_dir():
+        fmu_dir = out / "fmus"
+    system, roles = _plan(spec, fmu_dir)
+    if not 0 <= run < spec.n_runs:
+        raise CampaignSpecError([f"--replay {run}: the campaign has runs 0..{spec.n_runs - 1}"])
+    infos, tasks, prefilled = _tasks(spec, system, system, roles, [run])
+    if not tasks:
+        raise CampaignSpecError([f"--replay {run}: the run is invalid ({prefilled[0].get('error')})"])
+    task = dict(tasks[0], full=True)
+    res = _worker(task)
+    result = res.pop("_result", None)
+    row = columns_of(spec, system).coerce({**infos[run], **res})
+    camp = None
+    if (out / "rows" / f"run-{run:06d}.parquet").exists():
+        from .store import read_parquet_rows
+
+        camp = read_parquet_rows(out / "rows" / f"run-{run:06d}.parquet")[0]
+    diffs = []
+    if camp is not None:
+        for k, v in row.items():
+            if k in TIMING_COLUMNS:
+                continue
+            a = camp.get(k)
+            if not (a == v or (isinstance(a, float) and isinstance(v, float) and math.isnan(a) and math.isnan(v))):
+                diffs.append(f"{k}: campaign {a!r}, replay {v!r}")
+    rdir = out / f"replay-{run}"
+    rdir.mkdir(parents=True, exist_ok=True)
+    files = []
+    if result is not None:
+        from ..cli import write_outputs
+
+        sysr, _ = _prepare(task)
+        result.write_csv(rdir / "results.csv")
+        files.append(rdir / "results.csv")
+        try:
+            write_outputs(result, sysr, rdir, res.get("error"))
+            files += [p for p in (rdir / "summary.json", rdir / "trajectory.png", rdir / "errors.png") if p.exists()]
+        except Exception as exc:  # figures must not cost the replay's verdict
+            log.warning("replay figures not written: %s", exc)
+    (rdir / "row.json").write_text(json.dumps({"replay": row, "campaign": camp, "differences": diffs}, indent=1,
+                                              default=str), encoding="utf-8")
+    files.append(rdir / "row.json")
+    return ReplayResult(run, row, camp, diffs, rdir, files)
