@@ -8,6 +8,12 @@ import argparse
 import csv
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +22,13 @@ from cosim import campaign as C
 from cosim.campaign import CampaignSpecError, parse_spec
 
 PAPER_R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _square(x: int) -> int:
+    if x < 0:
+        raise ValueError("negative")
+    return x * x
 
 
 def _spec(body: str, head: str = 'scenario = "paper"\nsampling = "lhs"\nruns = 8\nseed = 3\n') -> str:
@@ -288,3 +301,250 @@ def test_cli_arguments_and_spec_errors(tmp_path, capsys):
     assert C.main(ap.parse_args(["--spec", str(bad), "--out", str(tmp_path / "o")])) == 2
     err = capsys.readouterr().err
     assert "plant has no parameter 'N_rr'" in err and "did you mean 'N_r'" in err
+
+
+# --------------------------------------------------------------------------- statistics and sampling
+
+
+def test_wilson_interval_matches_the_roots_of_its_defining_quadratic():
+    # Oracle: the interval is {p : (k/n - p)^2 <= z^2 p (1 - p) / n}, whose ends are the roots of
+    # (1 + z^2/n) p^2 - (2 k/n + z^2/n) p + (k/n)^2 = 0.
+    z = 1.959963984540054
+    for k, n in [(0, 10), (3, 48), (18, 20), (10, 10), (512, 1000), (1, 1)]:
+        ph = k / n
+        roots = np.sort(np.roots([1 + z * z / n, -(2 * ph + z * z / n), ph * ph]).real)
+        assert C.wilson(k, n) == pytest.approx(tuple(roots), abs=1e-12)
+    assert C.wilson(0, 0) is None
+    assert C.wilson(48, 48)[1] == 1.0 and C.wilson(0, 48)[0] == 0.0
+
+
+def test_random_draws_depend_on_seed_and_index_alone_and_redraws_are_counted(fmu_dir):
+    spec = C.load_spec("robustness").replace(runs=12)
+    system = C.base_system(spec, fmu_dir=fmu_dir)
+    every = C.sample(spec, system)
+    assert [r["run"] for r in every] == list(range(12))
+    alone = C.sample(spec, system, [7, 3])
+    assert alone == [every[7], every[3]]
+    assert C.sample(spec.replace(runs=500), system, [7])[0] == every[7]  # not on how many runs there are
+    assert sum(r["redraws"]["slender"] for r in every) > 0  # 12 free masses often break slenderness
+    plant = "plant"
+    for r in every:
+        v = r["values"]
+        assert v[f"{plant}.m_v"] >= v[f"{plant}.m_u"] and v[f"{plant}.m_w"] >= v[f"{plant}.m_u"]
+        assert C.plausibility(system, v) == C.SLENDER and C.admissibility_problems(system, v) == []
+        assert abs(v["initial.yaw"] - 90.0) <= 30.0 and 0.0 <= v["current.speed"] <= 2.5
+        off = np.array([v["plant.x0"] - 0.0, v["plant.y0"] + 16.0, v["plant.z0"] + 12.0])
+        assert np.linalg.norm(off) <= 10.0
+    # the admissibility check is the controller's own: yaw -90 from the paper's start breaks Assumption 1b
+    paper = C.base_system(parse_spec(_spec('[parameters."plant.m_u"]\nscale = [0.5, 2.0]\n')), fmu_dir=fmu_dir)
+    assert any("Assumption 1b" in p for p in C.admissibility_problems(paper, {"initial.yaw": -90.0}))
+
+
+def test_munk_columns_only_when_the_spec_asks(fmu_dir):
+    spec = C.load_spec("robustness")
+    names = C.columns_of(spec, C.base_system(spec, fmu_dir=fmu_dir)).names
+    assert "munk_ratio" not in names and "class" in names and "redraws_slender" in names
+    mu = C.load_spec("model-uncertainty")
+    assert "munk_ratio" in C.columns_of(mu, C.base_system(mu, fmu_dir=fmu_dir)).names
+
+
+# --------------------------------------------------------------------------- resume, Parquet, replay, Dask
+
+TINY = dict(runs=4, stop_time=0.3, workers=2)
+
+
+def _table(out) -> list[dict]:
+    rows = C.read_parquet_rows(out / "campaign.parquet")
+    return [{k: v for k, v in r.items() if k not in C.TIMING_COLUMNS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(fmu_dir, tmp_path_factory):
+    """The robustness spec, 4 runs of 0.3 s, uninterrupted."""
+    spec = C.load_spec("robustness").replace(**TINY)
+    out = tmp_path_factory.mktemp("camp") / "full"
+    C.run_campaign(spec, out, fmu_dir=fmu_dir)
+    return spec, out
+
+
+def test_parquet_has_types_units_and_a_manifest(tiny_run):
+    import pyarrow.parquet as pq
+
+    spec, out = tiny_run
+    t = pq.read_table(out / "campaign.parquet")
+    assert t.num_rows == 4 and t.column("run").to_pylist() == [0, 1, 2, 3]
+    f = t.schema.field("first_exit_t")
+    assert str(f.type) == "double" and f.metadata[b"unit"] == b"s"
+    assert t.schema.field("plant.m_u").metadata[b"unit"] == b"kg"
+    assert t.schema.field("current.speed").metadata[b"unit"] == b"m/s"
+    assert str(t.schema.field("violations").type) == "int64"
+    units = json.loads(t.schema.metadata[b"cosim.units"])
+    assert units["max_abs_u"] == "m/s"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["seed"] == 2026 and man["runs"] == 4 and set(man["fmu_sha256"]) == {
+        "AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory"}
+    assert man["versions"]["fmpy"] and man["spec"]["stop_time"] == 0.3
+    # the CSV export holds the same rows
+    with open(out / "campaign.csv", newline="") as fh:
+        assert [int(r["run"]) for r in csv.DictReader(fh)] == [0, 1, 2, 3]
+
+
+def test_resume_runs_exactly_the_missing_runs_and_gives_the_same_table(tiny_run, fmu_dir, tmp_path):
+    import shutil
+
+    spec, full = tiny_run
+    out = tmp_path / "resumed"
+    shutil.copytree(full, out)
+    for i in (1, 3):  # as if interrupted: two rows never finished, the CSV's last line torn
+        (out / "rows" / f"run-{i:06d}.parquet").unlink()
+    (out / "campaign.parquet").unlink()
+    text = (out / "campaign.csv").read_text()
+    (out / "campaign.csv").write_text(text[:-25])
+    with pytest.raises(C.CampaignStateError, match="is not empty"):
+        C.run_campaign(spec, out, fmu_dir=fmu_dir)
+    with pytest.raises(C.CampaignStateError, match=r"stop_time: was 0\.3, now 0\.4"):
+        C.run_campaign(spec.replace(stop_time=0.4), out, fmu_dir=fmu_dir, resume=True)
+    seen = []
+    C.run_campaign(spec, out, fmu_dir=fmu_dir, resume=True, progress=lambda r, d, n: seen.append(r["run"]))
+    assert sorted(seen) == [1, 3]
+    assert _table(out) == _table(full)
+    with open(out / "campaign.csv", newline="") as fh:
+        assert [int(r["run"]) for r in csv.DictReader(fh)] == [0, 1, 2, 3]
+    C.run_campaign(spec, out, fmu_dir=fmu_dir, overwrite=True)
+    assert _table(out) == _table(full)
+
+
+def test_report_on_a_partial_campaign_names_the_missing_runs(tiny_run, fmu_dir, tmp_path):
+    import shutil
+
+    spec, full = tiny_run
+    out = tmp_path / "partial"
+    shutil.copytree(full, out)
+    (out / "rows" / "run-000002.parquet").unlink()
+    C.rebuild_reports(spec, out, fmu_dir=fmu_dir)
+    md = (out / "campaign.md").read_text()
+    assert "INCOMPLETE: 3 of 4 runs; 1 missing** (indices 2)" in md
+    s = json.loads((out / "summary.json").read_text())
+    assert s["missing_runs"] == [2] and s["fractions"]["all"]["pass"]["n"] == 3
+
+
+def test_replay_figures_are_bitwise_the_campaign_row(tiny_run, fmu_dir):
+    spec, out = tiny_run
+    rep = C.replay(spec, out, 1, fmu_dir=fmu_dir)
+    assert rep.campaign_row is not None and rep.differences == []
+    assert rep.row["peak_r"] == rep.campaign_row["peak_r"] and rep.row["max_abs_v"] == rep.campaign_row["max_abs_v"]
+    assert (rep.out_dir / "results.csv").stat().st_size > 0
+    assert (rep.out_dir / "trajectory.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_dask_local_cluster_gives_the_process_pool_table_row_for_row(tiny_run, fmu_dir, tmp_path):
+    pytest.importorskip("distributed")
+    spec, full = tiny_run
+    out = tmp_path / "dask"
+    C.run_campaign(spec, out, fmu_dir=fmu_dir, dask="local")
+    assert _table(out) == _table(full)
+    assert json.loads((out / "summary.json").read_text())["backend"] == "local"
+
+
+# --------------------------------------------------------------------------- signals and orphans (the CLI)
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(d))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _start_cli(tmp_path, fmu_dir, out, runs=40, stop=2.0):
+    env = dict(os.environ, COSIM_FMU_DIR=str(fmu_dir), MPLBACKEND="Agg", TMPDIR=str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", "cosim", "campaign", "robustness", "--runs", str(runs),
+                             "--stop-time", str(stop), "--out", str(out)], env=env, cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_rows(out, n, timeout=240.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if (out / "rows").is_dir() and len(list((out / "rows").glob("run-*.parquet"))) >= n:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"no {n} rows in {out} after {timeout} s")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_keeps_every_finished_row_stops_the_workers_and_cleans_up(tmp_path, fmu_dir, sig):
+    out = tmp_path / "camp"
+    proc = _start_cli(tmp_path, fmu_dir, out)
+    _wait_rows(out, 2)
+    kids = _children(proc.pid)
+    assert kids, "the campaign has worker processes"
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig, stderr[-2000:]
+    assert "rows kept" in stderr and "--resume" in stderr
+    assert "corrupted" not in stderr and "core dumped" not in stderr
+    t0 = time.monotonic()
+    while any(_alive(k) for k in kids) and time.monotonic() - t0 < 20:
+        time.sleep(0.2)
+    assert not any(_alive(k) for k in kids), "workers outlived the campaign"
+    assert list((tmp_path / "tmp").iterdir()) == [], "temporary folders left behind"
+    kept = C.read_parquet_rows(out / "campaign.parquet")
+    assert len(kept) >= 2 and len(kept) == len(list((out / "rows").glob("run-*.parquet")))
+    assert "INCOMPLETE" in (out / "campaign.md").read_text()
+
+
+@pytest.mark.slow
+def test_a_killed_parent_leaves_no_orphaned_worker(tmp_path, fmu_dir):
+    out = tmp_path / "camp"
+    proc = _start_cli(tmp_path, fmu_dir, out)
+    _wait_rows(out, 1)
+    kids = _children(proc.pid)
+    grandkids = set().union(*(_children(k) for k in kids)) if kids else set()
+    assert kids
+    proc.kill()
+    proc.wait(timeout=30)
+    t0 = time.monotonic()
+    while any(_alive(k) for k in kids | grandkids) and time.monotonic() - t0 < 30:
+        time.sleep(0.2)
+    left = [k for k in kids | grandkids if _alive(k)]
+    assert not left, f"orphans after SIGKILL of the parent: {left}"
+    assert not any(p.name.startswith("cosim_pool_") for p in (tmp_path / "tmp").iterdir())
+
+
+def test_pool_priorities_failures_crashes_and_clean_worker_exits():
+    from cosim.pool import Crash, Failure, Pool
+
+    order = []
+    with Pool(1) as pool:
+        for i, pr in enumerate([3, 1, 2]):
+            pool.submit(i, _square, (i,), priority=pr)
+        pool.submit("boom", _square, (-1,), priority=0)
+        pool.submit("die", os._exit, (7,), priority=0.5)
+        for key, value in pool.results():
+            order.append(key)
+            if key == "boom":
+                assert isinstance(value, Failure) and value.type == "ValueError" and "negative" in value.message
+            elif key == "die":
+                assert isinstance(value, Crash) and value.attempts == 2 and value.exitcode == 7
+            else:
+                assert value == key * key
+        procs = [w.proc for w in pool._pool]
+    assert order == ["boom", "die", 1, 2, 0]
+    assert procs and all(p.exitcode == 0 for p in procs), [p.exitcode for p in procs]  # no abort at exit
