@@ -200,7 +200,7 @@ def _markdown(spec: CampaignSpec, rows: list[dict[str, Any]], s: dict[str, Any],
     L = [f"# Campaign `{spec.name}`", "", spec.description or "", "",
          f"- base scenario: `{spec.scenario}` ({s['base_system']['stop_time']:g} s at h = "
          f"{s['base_system']['step']:g} s, {s['base_system']['algorithm']}); spec: {spec.source}",
-         (f"- fixed overrides ([set]): " + ", ".join(f"`{k} = {v}`" for k, v in spec.set.items())
+         ("- fixed overrides ([set]): " + ", ".join(f"`{k} = {v}`" for k, v in spec.set.items())
           if spec.set else "- fixed overrides ([set]): none"),
          f"- sampling: {spec.sampling}, {s['runs']} runs, seed {spec.seed}, {spec.workers} worker(s)",
          f"- wall time: {_g(s['wall_time_s'], '.1f')} s" + (

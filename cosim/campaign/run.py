@@ -499,6 +499,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
         interrupted = exc
     except KeyboardInterrupt:
         interrupted = CampaignInterrupted(signal.SIGINT)
+    if interrupted is not None:  # a signal between a part file's rename and its bookkeeping loses nothing
+        rows.update({i: r for i, r in store.done().items() if i not in rows})
     files = store.finish(rows)
     wall = time.perf_counter() - wall0
     ordered = [rows[i] for i in sorted(rows)]

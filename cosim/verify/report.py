@@ -294,7 +294,6 @@ def _substeps_figure(f: FigureInputs) -> list[Path]:
     """substeps.png: the error sources, coupling hold against the RK4 substeps."""
     files = []
     plt = _plt()
-    colors = _COLORS
     config, out, res = f.config, f.out, f.result
     # error sources, log-log
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
@@ -387,7 +386,7 @@ def _paper_figures(f: FigureInputs) -> list[Path]:
     files = []
     plt = _plt()
     colors = _COLORS
-    config, out, res = f.config, f.out, f.result
+    config, out = f.config, f.out
     comparisons, ref, fig_runs = f.comparisons, f.reference, f.figure_runs
     # paper figures at figure_step
     from auvppc.control import PpcParams
