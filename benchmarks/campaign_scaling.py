@@ -1,6 +1,6 @@
 """Campaign throughput: 1 and 2 workers of the process pool, and Dask's LocalCluster.
 
-``python benchmarks/campaign_scaling.py [--runs N] [--stop-time T] [--no-dask]``
+``python benchmarks/campaign_scaling.py [--runs N] [--stop-time T] [--repeat R] [--no-dask]``
 
 Runs the built-in ``robustness`` campaign (N runs of T s each, default 8 x
 10 s) three times into temporary folders: the process pool with 1 worker,
@@ -11,7 +11,9 @@ on a 2-core machine), Dask's overhead per run against the process pool
 master's ``setup`` timing: loading, extraction, instantiation and
 initialization; the first run of each worker extracts the FMUs, the later
 ones reuse the extraction), and the load average, since other jobs may share
-the cores.  The tables of the three campaigns are also compared row for row.
+the cores.  With ``--repeat R`` the three configurations are run R times,
+interleaved (so a burst of other load hits all of them alike), and the
+medians are reported.  The tables of the campaigns are also compared row for row.
 """
 
 from __future__ import annotations
@@ -50,20 +52,29 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=8)
     ap.add_argument("--stop-time", type=float, default=10.0)
+    ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--no-dask", action="store_true")
     a = ap.parse_args()
     base = C.load_spec("robustness").replace(runs=a.runs, stop_time=a.stop_time)
     load0 = os.getloadavg()
+    configs = (("pool, 1 worker", 1, None), ("pool, 2 workers", 2, None),
+               *((("dask local, 2 workers", 2, "local"),) if not a.no_dask else ()))
+    walls: dict[str, list[float]] = {c[0]: [] for c in configs}
     results = {}
     with tempfile.TemporaryDirectory(prefix="campaign_scaling_") as tmp:
-        for label, workers, dask in (("pool, 1 worker", 1, None), ("pool, 2 workers", 2, None),
-                                     *((("dask local, 2 workers", 2, "local"),) if not a.no_dask else ())):
-            wall, rows = _one(base.replace(workers=workers), Path(tmp) / label.replace(" ", "_").replace(",", ""),
-                              dask)
-            results[label] = (wall, rows)
-            print(f"{label:24s}: {a.runs} runs x {a.stop_time:g} s in {wall:7.1f} s = "
-                  f"{60 * a.runs / wall:6.2f} runs/min; median run {statistics.median(r['wall_s'] for r in rows):.2f} s",
-                  flush=True)
+        for rep in range(a.repeat):
+            for label, workers, dask in configs:
+                wall, rows = _one(base.replace(workers=workers),
+                                  Path(tmp) / label.replace(" ", "_").replace(",", ""), dask)
+                walls[label].append(wall)
+                results[label] = (statistics.median(walls[label]), rows)
+                print(f"[{rep + 1}/{a.repeat}] {label:24s}: {a.runs} runs x {a.stop_time:g} s in {wall:7.1f} s = "
+                      f"{60 * a.runs / wall:6.2f} runs/min; median run "
+                      f"{statistics.median(r['wall_s'] for r in rows):.2f} s; load {os.getloadavg()[0]:.2f}",
+                      flush=True)
+    for label, ws in walls.items():
+        m = statistics.median(ws)
+        print(f"median of {len(ws)}: {label:24s} {m:7.1f} s = {60 * a.runs / m:6.2f} runs/min")
     w1, rows1 = results["pool, 1 worker"]
     w2, rows2 = results["pool, 2 workers"]
     print(f"parallel efficiency at 2 workers: {w1 / (2 * w2):.1%} (target >= 90 %)")
