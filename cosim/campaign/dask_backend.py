@@ -7,7 +7,8 @@ each task carries its system, overrides and settings (the spec, reduced to
 what a run needs).  Results stream back with ``as_completed``, so the parent
 writes rows, resume and Parquet exactly as with the process pool.
 
-Workers must have this package installed (same versions: the manifest
+The copies and their extractions live in the Dask worker's local directory,
+which Dask removes when the worker closes.  Workers must have this package installed (same versions: the manifest
 records the parent's).  Start a cluster on other machines with::
 
     dask scheduler                      # on one machine; prints tcp://HOST:8786
@@ -30,8 +31,24 @@ __all__ = ["execute_on_dask", "run_on_worker"]
 _LOCAL: dict[str, str] = {}
 
 
+def _use_worker_scratch() -> None:
+    """Point this process's temporary folder at the Dask worker's own local
+    directory, which Dask removes when the worker closes: the FMU copies and
+    their extractions (:func:`cosim.engine.master.extracted_fmu`) go with it."""
+    try:
+        from distributed import get_worker
+
+        d = get_worker().local_directory
+    except (ImportError, ValueError):  # not on a Dask worker (a direct call)
+        return
+    if tempfile.tempdir != d:
+        os.makedirs(d, exist_ok=True)
+        tempfile.tempdir = d
+
+
 def _local_fmu_dir(fmus: Mapping[str, bytes]) -> str:
     """This worker process's copy of the FMUs (written once per content)."""
+    _use_worker_scratch()
     key = hashlib.sha256(b"".join(hashlib.sha256(v).digest() for _, v in sorted(fmus.items()))).hexdigest()[:16]
     d = _LOCAL.get(key)
     if d is None or not os.path.isdir(d):
@@ -73,10 +90,16 @@ def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
         raise RuntimeError("--dask needs dask.distributed: pip install 'auv-ppc-cosim[dask]'") from exc
     from .run import _crashed_row, _short
 
+    import logging
+
     fmus = {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+    quiet = logging.getLogger("distributed")
+    level = quiet.level
+    quiet.setLevel(logging.WARNING)  # the cluster's INFO chatter is not the campaign's
     cluster = None
     if address == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.WARNING)
         client = Client(cluster)
     else:
         client = Client(address)
@@ -92,8 +115,10 @@ def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
             except Exception as exc:  # the task failed twice on the cluster (a worker died, or it raised)
                 on_row(_crashed_row(runs[fut.key], _short(f"dask: {type(exc).__name__}: {exc}")))
     finally:
-        for f in futures:
-            f.cancel()
+        pending = [f for f in futures if not f.done()]
+        if pending:  # an interruption: stop what has not finished
+            client.cancel(pending)
         client.close()
         if cluster is not None:
             cluster.close()
+        quiet.setLevel(level)
