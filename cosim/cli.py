@@ -17,11 +17,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import sys
-import time
 from pathlib import Path
 
 from . import scenarios
@@ -73,7 +71,7 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def load(args) -> "System":  # noqa: F821
+def load(args):
     from .engine.system import apply_overrides
 
     system = scenarios.load(scenario_path(args.scenario))
@@ -87,14 +85,6 @@ def load(args) -> "System":  # noqa: F821
     if over:
         system = apply_overrides(system, over)
     return system
-
-
-def controller_params(system) -> dict:
-    """Parameters of the first PpcController component (for funnels and specs)."""
-    for c in system.components:
-        if Path(str(c.fmu)).stem == "PpcController":
-            return c.name, dict(c.parameters)
-    return "controller", {}
 
 
 #: Files ``run`` writes into its output directory.
@@ -119,6 +109,8 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
     from .plots import errors_figure, trajectory_figure
     from auvppc.control import PpcParams
 
+    from .roles import controller_params, roles
+
     cname, cp = controller_params(system)
     extra = {"scenario": system.name, "algorithm": system.algorithm, "step": system.step,
              "stop_time": system.stop_time, "time_reached": result.time_reached,
@@ -133,9 +125,8 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
     write_json(out / "summary.json", summary)
     if len(result.data) > 1:
         names = result.data.dtype.names
-        comp = {Path(str(c.fmu)).stem: c.name for c in system.components}
-        plant = comp.get("AuvPlant", comp.get("Remus100Plant", "plant"))
-        ref, dist = comp.get("ReferenceTrajectory", "reference"), comp.get("OceanDisturbance", "disturbance")
+        found = roles(system)
+        plant, ref, dist = (found.get(r, r) for r in ("plant", "reference", "disturbance"))
         if f"{plant}.pose.x" in names and f"{ref}.ref.x" in names:
             with atomic_path(out / "trajectory.png") as tmp:
                 trajectory_figure(result.data, tmp, title=f"{system.name}: trajectory",
@@ -145,12 +136,12 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
             with atomic_path(out / "errors.png") as tmp:
                 errors_figure(result.data, tmp, cp, steady_from=settling_time(P),
                               controller=cname, title=f"{system.name}: tracking errors and funnels")
-        alloc = next((c for c in system.components if Path(str(c.fmu)).stem == "WrenchAllocator"), None)
+        alloc = system.component(found["allocator"]) if "allocator" in found else None
         if alloc is not None and f"{alloc.name}.cmd.n" in names:  # actuator loop: commands vs limits
             from .plots import actuator_figure
             with atomic_path(out / "actuators.png") as tmp:
                 actuator_figure(result.data, tmp, limits=alloc.parameters, controller=cname,
-                                allocator=alloc.name, plant=comp.get("Remus100Plant", "plant"),
+                                allocator=alloc.name, plant=plant,
                                 title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
     return summary
 

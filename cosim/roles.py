@@ -10,9 +10,12 @@ model                  role
 ``PpcController``      ``controller``
 ``OceanDisturbance``   ``disturbance``
 ``ReferenceTrajectory`` ``reference``
+``Remus100Plant``      ``plant``
+``LosPidController``   ``controller``
+``WrenchAllocator``    ``allocator``
 =====================  ===============
 
-The first component of a model takes its role.  Used by the studies
+The first component (in declaration order) of a model of a role takes it.  Used by the studies
 (:mod:`cosim.verify`, :mod:`cosim.campaign`) and the CLI.
 """
 
@@ -25,7 +28,9 @@ __all__ = ["MODEL_ROLES", "RoleError", "model_of", "by_model", "roles", "control
 
 #: Role of each of our models (our choice of names; the paper's blocks).
 MODEL_ROLES: dict[str, str] = {"AuvPlant": "plant", "PpcController": "controller",
-                               "OceanDisturbance": "disturbance", "ReferenceTrajectory": "reference"}
+                               "OceanDisturbance": "disturbance", "ReferenceTrajectory": "reference",
+                               "Remus100Plant": "plant", "LosPidController": "controller",
+                               "WrenchAllocator": "allocator"}
 
 
 class RoleError(ValueError):
@@ -60,11 +65,16 @@ def roles(system: Any, required: Iterable[str] = ()) -> dict[str, str]:
     RoleError
         Naming the missing roles, the FMU each expects and the system's location.
     """
-    found = by_model(system)
-    out = {role: found[model] for model, role in MODEL_ROLES.items() if model in found}
+    out: dict[str, str] = {}
+    for c in system.components:
+        role = MODEL_ROLES.get(model_of(c))
+        if role is not None:
+            out.setdefault(role, c.name)
     missing = [r for r in required if r not in out]
     if missing:
-        want = {role: model for model, role in MODEL_ROLES.items()}
+        want: dict[str, str] = {}
+        for model, role in MODEL_ROLES.items():
+            want[role] = f"{want[role]} or {model}" if role in want else model
         where = getattr(system, "location", None) or getattr(system, "name", "system")
         raise RoleError(f"{where}: no component for {', '.join(missing)} (expected a component whose FMU is "
                         + ", ".join(want.get(m, m) for m in missing)

@@ -31,7 +31,6 @@ __all__ = ["CONTROLLERS", "CONTROLLER_MODELS", "roles_of", "controller_component
 CONTROLLERS: Mapping[str, str] = {"ppc": "PpcController", "los-pid": "LosPidController"}
 #: Models that can stand in a controller's place (same inputs, same ``tau.*``).
 CONTROLLER_MODELS = frozenset(CONTROLLERS.values())
-_PLANTS = ("AuvPlant", "Remus100Plant")
 
 
 def _model(c: Component) -> str:
@@ -56,11 +55,11 @@ def controller_component(system: System) -> Component:
 
 def roles_of(system: System) -> Roles:
     """Who is the controller, the plant, the reference and the allocator, by model."""
-    by_model = {_model(c): c.name for c in system.components}
-    plant = next((by_model[m] for m in _PLANTS if m in by_model), "plant")
-    return Roles(controller=controller_component(system).name, plant=plant,
-                 reference=by_model.get("ReferenceTrajectory", "reference"),
-                 allocator=by_model.get("WrenchAllocator"))
+    from ..roles import roles
+
+    found = roles(system)
+    return Roles(controller=controller_component(system).name, plant=found.get("plant", "plant"),
+                 reference=found.get("reference", "reference"), allocator=found.get("allocator"))
 
 
 def _variables(path: Path) -> tuple[set[str], set[str]]:
