@@ -102,7 +102,10 @@ VARIABLES = (
 
 _N_IN = 12
 _OUT0 = 12
-_N_OUT = 33
+#: from the table, not a literal: a wrong count makes the slice assignments below resize self._v
+#: (33 here shrank it by 3 values per step, shifting the parameters and breaking the FMU state)
+_N_OUT = sum(1 for _v in VARIABLES if _v.causality == "output")
+assert all(v.causality == "output" for v in VARIABLES[_OUT0:_OUT0 + _N_OUT]), "outputs must follow the inputs"
 
 
 class Remus100Plant(Fmi2Slave):
