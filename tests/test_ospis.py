@@ -23,7 +23,8 @@ from cosim.engine.system import Component, System, resolve, validate
 
 OSP_SCHEMAS = Path(__file__).resolve().parent / "osp"
 XSD = OSP_SCHEMAS / "OspModelDescription-1.0.1.xsd"
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 OSPMD = "https://open-simulation-platform.com/OspModelDescription/1.0.1"
 Q = f"{{{OSPMD}}}"
 
@@ -111,7 +112,25 @@ def _expected():
                                   (av, "cmd.r_d", "rad/s", "z")]},
         "OceanDisturbance": {"current": cur, "wave": wave},
         "ReferenceTrajectory": {"ref": ref},
+        # actuator level: rpm and rad have no OSP-IS type, so commands and actuator states are Generic
+        "Remus100Plant": {"cmd": _actuators("cmd"), "wave": wave, "current": cur, "pose": R + pos,
+                          "euler": [(ad, f"pose.{n}", "rad", a) for n, a in zip(("roll", "pitch", "yaw"), "xyz")],
+                          "nu": [(lv, f"nu.{c}", "m/s", a) for c, a in zip("uvw", "xyz")]
+                                + [(av, f"nu.{c}", "rad/s", a) for c, a in zip("pqr", "xyz")],
+                          "nu.actuated": nu_act,
+                          "nu_r": [(lv, f"nu_r.{c}", "m/s", a) for c, a in zip("uvw", "xyz")],
+                          "act": _actuators("act") + [(f, "act.X", "N", "x"), (t, "act.M", "N.m", "y"),
+                                                      (t, "act.N", "N.m", "z")]},
+        "WrenchAllocator": {"tau": tau, "nu": [(lv, f"nu.{c}", "m/s", a) for c, a in zip("uvw", "xyz")],
+                            "cmd": _actuators("cmd"),
+                            "alloc": [(f, "alloc.X", "N", "x"), (t, "alloc.M", "N.m", "y"), (t, "alloc.N", "N.m", "z")]},
+        "LosPidController": {"pose": R + pos, "nu": nu_act, "ref": ref, "tau": tau},
     }
+
+
+def _actuators(prefix: str) -> list:
+    return [("Generic", f"{prefix}.n", "rpm", None), ("Generic", f"{prefix}.delta_r", "rad", None),
+            ("Generic", f"{prefix}.delta_s", "rad", None)]
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -33,13 +33,22 @@ Torque):
 The underactuated controllers read only the actuated velocities u, q, r, so
 their ``nu`` has three members; the plant offers the same three as
 ``nu.actuated`` beside the full ``nu``.
+
+Actuator level (REMUS 100 and its allocator): propeller speed [rpm] and fin
+angles [rad] have no OSP-IS type, so the commands are a Generic ``cmd``
+(``cmd.n``, ``cmd.delta_r``, ``cmd.delta_s``, no axes), the same group on the
+allocator's output and on the plant's input.  The plant's actuator state is a
+Generic ``act`` of the same three (``act.*``) and, nested, the wrench they
+produce (Force ``act.force``, Torque ``act.torque``).  The velocity through
+the water ``nu_r`` (u, v, w) is a Generic of one LinearVelocity, like the
+allocator's input ``nu``, so ``plant.nu_r -> allocator.nu`` connects as ports.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple, Union
 
-__all__ = ["Member", "Port", "PORTS", "wrench", "velocities", "pose", "euler", "vector", "ports_of"]
+__all__ = ["Member", "Port", "PORTS", "wrench", "velocities", "pose", "euler", "vector", "actuators", "ports_of"]
 
 #: Axis of each SNAME symbol: forces X Y Z and torques K M N; velocities u v w and p q r.
 AXIS = {"X": "x", "Y": "y", "Z": "z", "K": "x", "M": "y", "N": "z",
@@ -105,6 +114,16 @@ def euler(prefix: str = "pose") -> Port:
     return vector("AngularDisplacement", "euler", [f"{prefix}.roll", f"{prefix}.pitch", f"{prefix}.yaw"])
 
 
+def actuators(prefix: str, wrench_too: bool = False) -> Port:
+    """Generic ``prefix`` of the propeller speed and fin angles ``<prefix>.n``,
+    ``<prefix>.delta_r``, ``<prefix>.delta_s`` (no OSP-IS type, no axes) and,
+    with ``wrench_too``, the wrench they produce (``<prefix>.X``, ``.M``, ``.N``)
+    as Force ``<prefix>.force`` and Torque ``<prefix>.torque``."""
+    own = tuple(Member(f"{prefix}.{n}") for n in ("n", "delta_r", "delta_s"))
+    nested = wrench(prefix, "XMN").members if wrench_too else ()
+    return Port("Generic", prefix, own + nested)
+
+
 _NU_ALL = {c: f"nu.{c}" for c in "uvwpqr"}
 _NU_ACTUATED = {c: f"nu.{c}" for c in "uqr"}
 _CONTROLLER_IN = (
@@ -135,6 +154,27 @@ PORTS: dict[str, tuple[Port, ...]] = {
     ),
     "ReferenceTrajectory": (
         vector("LinearDisplacement", "ref", ["ref.x", "ref.y", "ref.z"]),
+    ),
+    "Remus100Plant": (
+        actuators("cmd"),
+        wrench("wave", "XYZKMN"),
+        vector("LinearVelocity", "current", ["current.x", "current.y", "current.z"]),
+        pose(),
+        euler(),
+        velocities("nu", _NU_ALL),
+        velocities("nu.actuated", _NU_ACTUATED),
+        velocities("nu_r", {c: f"nu_r.{c}" for c in "uvw"}),
+        actuators("act", wrench_too=True),
+    ),
+    "WrenchAllocator": (
+        wrench("tau", "XMN"),
+        velocities("nu", {c: f"nu.{c}" for c in "uvw"}),
+        actuators("cmd"),
+        wrench("alloc", "XMN"),
+    ),
+    "LosPidController": (
+        *_CONTROLLER_IN,
+        wrench("tau", "XMN"),
     ),
 }
 
