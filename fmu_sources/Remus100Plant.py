@@ -13,6 +13,12 @@ ground, as in Fossen's model (p' = R nu); ``nu_r`` is through the water.
 Equations and sources: :mod:`auvppc.remus100`.  Integration: RK4 substeps
 of at most h_int landing exactly on each communication point, inputs held
 over the step; unit quaternion inside.
+
+Cost bound (as AuvPlant's): a ``doStep`` that needs more than
+``MAX_SUBSTEPS`` (100,000) RK4 substeps of ``h_int`` (about 4 s of
+pure-Python RK4 here) is refused with ``fmi2Discard`` and a message naming
+``h_int``: split the step or raise ``h_int``.  At the default h_int = 10 ms
+that is a step of at most 1000 s.
 """
 
 from auvppc import remus100 as core
@@ -23,6 +29,7 @@ from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for
 
 # Units the shared template does not list yet (FMI 2.0 spec example for rpm).
 
+MAX_SUBSTEPS = 100_000
 _AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # yaw +90 deg, as AuvPlant
 
@@ -184,6 +191,12 @@ class Remus100Plant(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
+        if h > MAX_SUBSTEPS * self._h_int and core.substeps(h, self._h_int) > MAX_SUBSTEPS:
+            self._error(f"step h = {h!r} s needs {core.substeps(h, self._h_int)} RK4 substeps of "
+                        f"h_int = {self._h_int!r} s, more than MAX_SUBSTEPS = {MAX_SUBSTEPS} per doStep "
+                        f"(about 4 s of computation); split the step into steps of at most "
+                        f"{MAX_SUBSTEPS * self._h_int!r} s or raise h_int")
+            return False
         U = self._v[0:_N_IN]
         x = core.advance(t, self._x, U, self._c, h, self._h_int)
         s = sum(x)
