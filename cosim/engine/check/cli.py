@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser, default_out: str | None = Non
                                                                  "DefaultExperiment's)")
     parser.add_argument("--inputs", default=None, metavar="FILE.csv",
                         help="input signals (time, then input names), applied at every communication point")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="parameters",
+                        help="set a parameter in initialization mode of every run (repeatable)")
     parser.add_argument("--ref", default=None, metavar="FILE.csv",
                         help="cross-check reference <Model>_ref.csv (with <Model>_ref.opt beside it)")
     parser.add_argument("--timeout", type=float, default=d.timeout, help="seconds per child process")
@@ -52,8 +54,15 @@ def main(args: argparse.Namespace) -> int:
             print(f"{c.id:34s} {c.title}  [{c.clause}]")
         return 0
     only = [s.strip() for s in args.only.split(",") if s.strip()] if args.only else None
+    pairs = []
+    for item in getattr(args, "parameters", None) or []:
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            print(f"check: --set {item!r}: write NAME=VALUE, e.g. --set gm_tau=5", file=sys.stderr)
+            return 2
+        pairs.append((name.strip(), value.strip()))
     opts = Options(stop_time=args.stop_time, step=args.step, inputs=args.inputs, ref=args.ref,
-                   timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles)
+                   timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles, parameters=tuple(pairs))
     try:
         report = check_fmus(args.fmus, opts, only)
     except OptionsError as exc:

@@ -32,7 +32,7 @@ import numpy as np
 from .model import Model, Options, read_model
 
 __all__ = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "STATUS", "AfterFatal", "LoadError", "Driver", "Instance",
-           "InputSignal", "grid", "status_name"]
+           "InputSignal", "grid", "parameter_values", "status_name"]
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
@@ -83,6 +83,8 @@ def read_trace(path: str) -> str:
 
 #: instance name -> [(status, category, message)]
 MESSAGES: dict[str, list[tuple[int, str, str]]] = {}
+#: instance name -> number of messages of status fmi2Error or worse logged so far (never trimmed)
+ERROR_COUNT: dict[str, int] = {}
 _KEEP = 200
 
 
@@ -92,6 +94,8 @@ def _on_log(env, instance, status, category, message) -> None:
         q = MESSAGES.setdefault(name, [])
         q.append((int(status), (category or b"").decode("utf-8", "replace"),
                   (message or b"").decode("utf-8", "replace")))
+        if int(status) >= ERROR:
+            ERROR_COUNT[name] = ERROR_COUNT.get(name, 0) + 1
         if len(q) > 2 * _KEEP:
             del q[:-_KEEP]
     except Exception:  # never raise into C
@@ -153,6 +157,41 @@ class InputSignal:
         return out
 
 
+def parameter_values(model: Model, pairs) -> dict:
+    """``--set`` pairs ``(name, value)`` as typed values by variable name.
+
+    Raises
+    ------
+    ValueError
+        A name that is no parameter of the model, or a value that is not of its type.
+    """
+    by_name = {v.name: v for v in model.md.modelVariables}
+    out = {}
+    for name, value in pairs:
+        v = by_name.get(name)
+        if v is None or v.causality != "parameter":
+            params = [p.name for p in model.variables("parameter")]
+            near = [p for p in params if p.lower().startswith(str(name).lower()[:3])][:5]
+            raise ValueError(f"{name!r} is not a parameter of {model.name}"
+                             + (f" ({v.causality})" if v is not None else "")
+                             + f"; its parameters: {near or params[:10]}")
+        text = str(value).strip()
+        try:
+            if v.type == "Real":
+                out[name] = float(text)
+            elif v.type in ("Integer", "Enumeration"):
+                out[name] = int(text)
+            elif v.type == "Boolean":
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                out[name] = text.lower() in ("true", "1")
+            else:
+                raise ValueError(f"{v.type} parameters cannot be set by the checker")
+        except ValueError as exc:
+            raise ValueError(f"{name} = {value!r}: not a {v.type} value ({exc})") from None
+    return out
+
+
 def grid(start: float, stop: float, h: float, variable_ok: bool = True) -> np.ndarray:
     """Communication points ``start + k h`` (integer counter) ending exactly at
     ``stop``: a shortened last step if ``variable_ok``, else the last whole step."""
@@ -177,10 +216,13 @@ class Instance:
         self.fatal = False
         self.freed = False
         self.last = ""
+        #: messages of status fmi2Error or worse the FMU logged during the last call
+        self.logged_errors: list[str] = []
         md = driver.model.md
         cb = _callbacks(proxy=not driver.model.is_pythonfmu)
         uri = Path(driver.model.unzip_dir, "resources").as_uri()
         MESSAGES.pop(name, None)
+        ERROR_COUNT.pop(name, None)
         self.driver.trace.write(f"fmi2Instantiate({name!r})")
         comp = driver.f["fmi2Instantiate"](name.encode("utf-8"), 1, md.guid.encode("utf-8"), uri.encode("utf-8"),
                                            byref(cb), 0, 1)
@@ -194,7 +236,10 @@ class Instance:
             raise AfterFatal(f"{self.name}: {fname} after fmi2Fatal")
         self.last = f"{fname}({show})" if show else f"{fname}()"
         self.driver.trace.write(f"{self.name}: {self.last}")
+        before = ERROR_COUNT.get(self.name, 0)
         st = int(self.driver.f[fname](self.c, *args))
+        n = ERROR_COUNT.get(self.name, 0) - before
+        self.logged_errors = ([m for s, _, m in MESSAGES.get(self.name, []) if s >= ERROR][-n:] if n > 0 else [])
         if st >= FATAL:
             self.fatal = True
         return st
@@ -339,6 +384,7 @@ class Driver:
         self.signal: Optional[Callable[[float], dict]] = InputSignal(self.model, options.inputs) \
             if options.inputs else None
         self.outputs = self.model.outputs
+        self.parameters = parameter_values(self.model, options.parameters)
         self._count = 0
 
     def instance(self, label: str) -> Instance:
@@ -350,3 +396,7 @@ class Driver:
 
     def inputs_at(self, t: float) -> dict:
         return self.signal(t) if self.signal else {}
+
+    def init_values(self, t: float) -> dict:
+        """What is set in initialization mode: the ``--set`` parameters, then the inputs at ``t``."""
+        return {**self.parameters, **self.inputs_at(t)}

@@ -3,7 +3,8 @@ and drives the FMU through :class:`.driver.Instance`.
 
 Conventions of every body:
 
-- the *baseline* is a run with start values (and ``--inputs`` if given) from
+- the *baseline* is a run with start values (and ``--set`` parameters and
+  ``--inputs`` if given) from
   the experiment's start to its stop, stop time not defined; if the baseline
   itself fails, the check is ``skipped`` naming the failing call (the failure
   is ``run.start_values``'s), so that one defect fails one check;
@@ -67,10 +68,11 @@ def start(drv: Driver, inst: Instance, stop_defined: bool = False, tol: float | 
     """setupExperiment, enterInitializationMode, inputs at t0, exitInitializationMode."""
     t0 = drv.start if t0 is None else t0
     for f in (lambda: inst.setup(t0, drv.stop if stop_defined else None, tol), inst.enter,
-              lambda: inst.set(drv.inputs_at(t0)), inst.exit):
+              lambda: inst.set(drv.init_values(t0)), inst.exit):
         st = f()
         if st > WARNING:
-            what = "initialization with start values" + (" and --inputs" if drv.signal else "")
+            what = ("initialization with start values" + (" and --set" if drv.parameters else "")
+                    + (" and --inputs" if drv.signal else ""))
             raise fail(f"{what} fails: {_desc(inst, st)}{_log(inst)}" +
                        ("; see run.start_values" if fail is Prereq else ""), _desc(inst, st))
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Mapping, Optional
 
 __all__ = ["FmuUnreadable", "Model", "read_model", "Options"]
 
@@ -40,6 +40,11 @@ class Options:
     ref
         Optional ``<Model>_ref.csv``; with ``<Model>_ref.opt`` beside it (or
         the experiment above) it enables ``crosscheck.reference``.
+    parameters
+        ``(name, value)`` pairs (or a mapping) set in initialization mode of
+        every run, before the inputs (CLI ``--set NAME=VALUE``); each name
+        must be a parameter of every FMU checked, each value of its type
+        (Boolean: true/false/1/0).  Default: none, start values only.
     timeout
         Wall-clock limit of one child process [s] (our choice: 120 s).
     jobs
@@ -64,9 +69,17 @@ class Options:
     lifecycles: int = 40
     warmup: int = 5
     memory_kb_per_lifecycle: float = 64.0
+    parameters: tuple = ()
+
+    def __post_init__(self):
+        p = self.parameters
+        pairs = p.items() if isinstance(p, Mapping) else p
+        object.__setattr__(self, "parameters", tuple((str(k), v) for k, v in pairs))
 
     def to_json(self) -> dict:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        d["parameters"] = [list(kv) for kv in self.parameters]
+        return d
 
 
 @dataclass

@@ -277,6 +277,13 @@ def _run_one(check: Check, model: Model, opts: Options) -> Outcome:
 
 
 def _validate_options(model: Model, opts: Options) -> None:
+    if opts.parameters:
+        from .driver import parameter_values
+
+        try:
+            parameter_values(model, opts.parameters)
+        except ValueError as exc:
+            raise OptionsError(f"--set: {exc}") from exc
     if opts.inputs:
         from .driver import InputSignal
 
@@ -314,7 +321,7 @@ def check_fmus(paths: list[str | Path], opts: Options = Options(), only: Optiona
     ValueError
         ``only`` names an unknown check.
     OptionsError
-        ``--inputs`` or ``--ref`` do not fit an FMU.
+        ``--set``, ``--inputs`` or ``--ref`` do not fit an FMU.
     """
     t0 = time.perf_counter()
     checks = select(only)

@@ -4,11 +4,18 @@ own child process.
 
 An illegal call passes when it is *refused*: a status of fmi2Discard,
 fmi2Error or fmi2Fatal, and the process survives it (and, unless the status
-was fatal, a following ``fmi2FreeInstance`` too).  A status of fmi2OK or
-fmi2Warning means the FMU accepted a call the standard does not allow in that
-state: the check fails.  The note records a status other than fmi2Error
-(fmi2Discard is meant for fmi2DoStep, §2.1.3; fmi2Fatal leaves the instance,
-and every other instance of the FMU, unusable).
+was fatal, a following ``fmi2FreeInstance`` too).  The note records a status
+other than fmi2Error (fmi2Discard is meant for fmi2DoStep, §2.1.3; fmi2Fatal
+leaves the instance, and every other instance of the FMU, unusable).
+
+A status of fmi2OK or fmi2Warning fails the check, with one exception: an FMU
+that cannot return fmi2Error from that function (pythonfmu 0.7.0 slaves) may
+refuse through its logger, *and* stay refused.  The call passes, with a note,
+when the FMU logged a message of status fmi2Error during it and the legal
+continuation (the calls a master would make next, ending with the next legal
+``fmi2DoStep``) is then refused too: the error is sticky, nothing runs on as
+if the call had been fine.  An error logged while the instance carries on is
+a failure.
 """
 
 from __future__ import annotations
@@ -26,10 +33,26 @@ STATE_MACHINE = "FMI 2.0.4 §4.2.4 state machine of the calling sequence"
 DO_STEP = "FMI 2.0.4 §4.2.2 fmi2DoStep"
 
 
-def _refused(inst: Instance, st: int, what: str) -> Outcome:
+def _refused(inst: Instance, st: int, what: str, then: Callable[[], int] | None = None) -> Outcome:
+    """The outcome of the illegal call just made; ``then()`` makes the legal
+    continuation and returns the first status worse than fmi2Warning (or the
+    last one), for an FMU that answered with fmi2OK but logged an error."""
     call = _desc(inst, st)
     if st <= WARNING:
-        raise Failed(f"{what} was accepted with {status_name(st)}", call)
+        logged = inst.logged_errors
+        if not logged or then is None:
+            raise Failed(f"{what} was accepted with {status_name(st)}"
+                         + (f" (it logged: {logged[0][:200]})" if logged else ""), call)
+        after = then()
+        cont = _desc(inst, after)
+        if after <= WARNING:
+            raise Failed(f"{what} returned {status_name(st)} and logged an error ({logged[0][:200]}), but the "
+                         f"instance carried on as if it were fine: the legal continuation {cont}", cont)
+        inst.free()
+        return Outcome(PASS, f"{what}: refused by the fmi2Error message logged during the call "
+                             f"({logged[0][:200]}); the legal continuation was refused too ({cont})", call,
+                       note=f"the call returned {status_name(st)}: FMI 2.0.4 §2.1.3 wants fmi2Error; the refusal "
+                            f"is in the log and sticky")
     note = ""
     if st == FATAL:
         note = "refused with fmi2Fatal: the instance (and every instance of this FMU) is unusable afterwards; " \
@@ -44,6 +67,38 @@ def _refused(inst: Instance, st: int, what: str) -> Outcome:
 
 def _instantiated(drv: Driver) -> Instance:
     return drv.instance("seq")
+
+
+def _sequence(inst: Instance, calls) -> int:
+    """Make ``calls`` in order; the first status worse than fmi2Warning, else the last."""
+    st = 0
+    for f in calls:
+        st = f()
+        if st > WARNING:
+            return st
+    return st
+
+
+def _from_instantiated(drv: Driver, inst: Instance) -> Callable[[], int]:
+    return lambda: _sequence(inst, (lambda: inst.setup(drv.start), inst.enter,
+                                    lambda: inst.set(drv.init_values(drv.start)), inst.exit,
+                                    lambda: inst.step(drv.start, drv.h)))
+
+
+def _from_init_mode(drv: Driver, inst: Instance) -> Callable[[], int]:
+    return lambda: _sequence(inst, (lambda: inst.set(drv.init_values(drv.start)), inst.exit,
+                                    lambda: inst.step(drv.start, drv.h)))
+
+
+def _from_setup(drv: Driver, inst: Instance) -> Callable[[], int]:
+    return lambda: _sequence(inst, (inst.enter, lambda: inst.set(drv.init_values(drv.start)), inst.exit,
+                                    lambda: inst.step(drv.start, drv.h)))
+
+
+def _next_step(drv: Driver, inst: Instance) -> Callable[[], int]:
+    """After :func:`_stepping`: the legal next step, from start + h."""
+    t = float(drv.points()[1])
+    return lambda: inst.step(t, float(drv.points()[2] - t) if len(drv.points()) > 2 else drv.h)
 
 
 def _stepping(drv: Driver) -> Instance:
@@ -81,7 +136,7 @@ def _c_enter_twice(drv):
         st = f()
         if st > WARNING:
             raise Prereq(f"{_desc(inst, st)}{_log(inst)}")
-    return _refused(inst, inst.enter(), "a second fmi2EnterInitializationMode")
+    return _refused(inst, inst.enter(), "a second fmi2EnterInitializationMode", _from_init_mode(drv, inst))
 
 
 def _c_exit_before_enter(drv):
@@ -89,17 +144,19 @@ def _c_exit_before_enter(drv):
     st = inst.setup(drv.start)
     if st > WARNING:
         raise Prereq(f"{_desc(inst, st)}{_log(inst)}")
-    return _refused(inst, inst.exit(), "fmi2ExitInitializationMode before fmi2EnterInitializationMode")
+    return _refused(inst, inst.exit(), "fmi2ExitInitializationMode before fmi2EnterInitializationMode",
+                    _from_setup(drv, inst))
 
 
 def _c_setup_after_init(drv):
     inst = _stepping(drv)
-    return _refused(inst, inst.setup(drv.start), "fmi2SetupExperiment in step mode")
+    return _refused(inst, inst.setup(drv.start), "fmi2SetupExperiment in step mode", _next_step(drv, inst))
 
 
 def _c_terminate_before_init(drv):
     inst = _instantiated(drv)
-    return _refused(inst, inst.terminate(), "fmi2Terminate right after fmi2Instantiate")
+    return _refused(inst, inst.terminate(), "fmi2Terminate right after fmi2Instantiate",
+                    _from_instantiated(drv, inst))
 
 
 def _c_set_output(drv):
@@ -107,7 +164,7 @@ def _c_set_output(drv):
     inst = _stepping(drv)
     st, (x,) = inst.get([v])
     value = (not bool(x)) if v.type == "Boolean" else (int(x) + 1 if v.type != "Real" else x + 1.0)
-    return _refused(inst, inst.set({v.name: value}), f"setting output {v.name} in step mode")
+    return _refused(inst, inst.set({v.name: value}), f"setting output {v.name} in step mode", _next_step(drv, inst))
 
 
 def _fixed_parameter(model):
@@ -120,7 +177,8 @@ def _c_set_fixed_parameter(drv):
     inst = _stepping(drv)
     st, (x,) = inst.get([v])
     value = (not bool(x)) if v.type == "Boolean" else (int(x) + 1 if v.type != "Real" else x + 1.0)
-    return _refused(inst, inst.set({v.name: value}), f"setting fixed parameter {v.name} in step mode")
+    return _refused(inst, inst.set({v.name: value}), f"setting fixed parameter {v.name} in step mode",
+                    _next_step(drv, inst))
 
 
 def _c_time_ahead(drv):
@@ -150,7 +208,8 @@ def _c_unknown_vr(drv):
 
     buf = (ctypes.c_double * 1)()
     st = inst.call("fmi2GetReal", (ctypes.c_uint * 1)(vr), 1, buf, show=f"vr={vr} (not in the model)")
-    return _refused(inst, st, f"fmi2GetReal of value reference {vr}, which the model does not define")
+    return _refused(inst, st, f"fmi2GetReal of value reference {vr}, which the model does not define",
+                    _next_step(drv, inst))
 
 
 def _has_outputs(m, o):
