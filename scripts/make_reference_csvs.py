@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Write the FMI cross-check style reference files of the four FMUs.
+"""Write the FMI cross-check style reference files of the project's seven FMUs.
 
     python scripts/make_reference_csvs.py [--fmu-dir DIR] [--out DIR]
 
@@ -7,8 +7,8 @@ For each model, under ``--out`` (default ``tests/reference``) ``<Model>/``:
 
 - ``<Model>_ref.opt``: StartTime, StopTime, StepSize, RelTol (as in the
   modelica/fmi-cross-check repository);
-- ``<Model>_in.csv`` (AuvPlant and PpcController only): the inputs, one row
-  per communication point;
+- ``<Model>_in.csv`` (the models with inputs): the inputs, one row per
+  communication point;
 - ``<Model>_ref.csv``: every output, from ``fmpy.simulate_fmu`` with the
   FMU's default parameters and the inputs above.
 
@@ -18,10 +18,17 @@ at every communication point, so the importer's interpolation never matters.
 Inputs are deterministic:
 
 - AuvPlant: smooth sinusoidal wrench, waves and current (below);
-- PpcController: the closed loop of the paper's scenario (defaults of all
-  four models) run on the pure core at h = 1 ms, Gauss-Seidel, sampled every
-  0.05 s: pose, actuated velocities and reference as the controller would
-  see them.
+- PpcController and LosPidController (the same inputs): the closed loop of
+  the paper's scenario (PPC, defaults of the four original models) run on
+  the pure core at h = 1 ms, Gauss-Seidel, sampled every 0.05 s: pose,
+  actuated velocities and reference as a controller would see them;
+- Remus100Plant: a propeller command around 1000 rpm, slow rudder and
+  stern-plane sinusoids, waves scaled to a 31-kg vehicle and a small current
+  (below), from the default start at rest (the cross-check sets no
+  parameters);
+- WrenchAllocator: a smooth wrench of REMUS 100 size (the yaw moment beyond
+  what the rudder gives at times, so the saturation flags switch) at a
+  measured speed through the water around 1.5 m/s.
 
 The FMUs are built from ``fmu_sources`` into a temporary folder unless
 ``--fmu-dir`` names a folder that already holds them.  Regenerate only with
@@ -44,7 +51,8 @@ for _p in (ROOT, ROOT / "fmu_sources"):
 import numpy as np  # noqa: E402
 from fmpy import read_model_description, simulate_fmu  # noqa: E402
 
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 START, STOP, STEP, RELTOL = 0.0, 10.0, 0.05, 1e-6
 N = int(round((STOP - START) / STEP))
 
@@ -62,6 +70,26 @@ def plant_inputs() -> dict[str, list[float]]:
         cols[f"wave.{dof}"] = 0.5 * np.sin(0.1 * t + j)
     cols.update({"current.x": 0.1 * np.sin(0.2 * t), "current.y": np.full_like(t, -2.5),
                  "current.z": np.zeros_like(t)})
+    return {k: [float(x) for x in v] for k, v in cols.items()}
+
+
+def remus_inputs() -> dict[str, list[float]]:
+    """Smooth, deterministic inputs for Remus100Plant (rpm, rad, N, N.m, m/s)."""
+    t = np.array(times())
+    cols = {"cmd.n": 1000.0 + 200.0 * np.sin(0.3 * t), "cmd.delta_r": 0.1 * np.sin(0.5 * t),
+            "cmd.delta_s": 0.05 * np.cos(0.4 * t)}
+    for j, dof in enumerate("XYZKMN"):
+        cols[f"wave.{dof}"] = 0.05 * np.sin(0.1 * t + j)
+    cols.update({"current.x": 0.1 * np.sin(0.2 * t), "current.y": np.full_like(t, 0.2),
+                 "current.z": np.zeros_like(t)})
+    return {k: [float(x) for x in v] for k, v in cols.items()}
+
+
+def allocator_inputs() -> dict[str, list[float]]:
+    """Smooth, deterministic inputs for WrenchAllocator (N, N.m, m/s)."""
+    t = np.array(times())
+    cols = {"tau.X": 10.0 + 5.0 * np.sin(0.7 * t), "tau.M": 0.5 * np.sin(0.5 * t), "tau.N": 3.0 * np.cos(0.3 * t),
+            "nu.u": 1.5 + 0.2 * np.sin(0.2 * t), "nu.v": 0.05 * np.sin(0.3 * t), "nu.w": 0.02 * np.cos(0.4 * t)}
     return {k: [float(x) for x in v] for k, v in cols.items()}
 
 
@@ -133,7 +161,8 @@ def make(model: str, fmu: Path, out: Path) -> list[Path]:
     sig = None
     written = []
     if inputs:
-        cols = plant_inputs() if model == "AuvPlant" else controller_inputs()
+        cols = {"AuvPlant": plant_inputs, "Remus100Plant": remus_inputs,
+                "WrenchAllocator": allocator_inputs}.get(model, controller_inputs)()
         assert list(cols) == inputs, (list(cols), inputs)
         write_csv(d / f"{model}_in.csv", t, cols)
         written.append(d / f"{model}_in.csv")
@@ -151,7 +180,7 @@ def make(model: str, fmu: Path, out: Path) -> list[Path]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--fmu-dir", type=Path, help="folder with the four built FMUs (default: build them now)")
+    ap.add_argument("--fmu-dir", type=Path, help="folder with the built FMUs (default: build them now)")
     ap.add_argument("--out", type=Path, default=ROOT / "tests" / "reference", help="default: %(default)s")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="auvppc_ref_") as tmp:

@@ -3,8 +3,14 @@ co-simulation checklist on anyone's FMU.
 
 - Oracles: the toy FMUs of ``tests/toyfmus/broken/``, each broken in exactly
   one documented way, must fail exactly the check that names the break, and
-  the compliant toy none; our four FMUs, with their cross-check inputs and
-  references (``tests/reference/``), must pass.
+  the compliant toy none.
+- The project's FMUs: this file is also where the pytest suite runs the
+  checklist on all seven of them (one checklist, not two): each check is a
+  test per FMU, which must pass or not apply, with their cross-check inputs
+  and references (``tests/reference/``) and, where start values would leave
+  hidden state unseen, parameters set with ``--set`` (:data:`CHECK_PARAMETERS`).
+  What the checklist cannot know about our FMUs (units, exact messages,
+  out-of-range parameters, paths, oracles) stays in ``tests/compliance/``.
 - The static rules are also tested on hand-made model descriptions, and the
   CLI on its exit statuses (0 pass, 1 a check failed, 2 unreadable).
 
@@ -20,7 +26,7 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from cosim.engine.check import FAIL, NA, PASS, REGISTRY, SKIPPED, Options, check_fmus, select
+from cosim.engine.check import FAIL, NA, PASS, REGISTRY, SKIPPED, Options, OptionsError, check_fmus, select
 from cosim.engine.check.static import legality_problems, structure_problems
 
 HERE = Path(__file__).resolve().parent
@@ -40,6 +46,8 @@ EXPECTED = {
     "BrokenLeak": {"memory.lifecycles"},
     "BrokenIgnoresStep": {"steps.variable"},
     "BrokenStopTime": {"run.stop_time"},
+    "BrokenLogOnly": {"sequence.set_output", "sequence.set_fixed_parameter"},
+    "BrokenSharedState": {"instances.two", "state.serialize", "reset.rerun"},
 }
 
 
@@ -90,29 +98,115 @@ def test_the_evidence_names_what_was_seen(broken_report):
     assert broken_report["BrokenStateRestore"].status_of("state.serialize") == NA   # not claimed
 
 
-# --------------------------------------------------------------------------- our four FMUs
+# --------------------------------------------------------------------------- our seven FMUs: the checklist
 
-def _our_options(model: str) -> Options:
+#: the project's FMUs (cosim.build.MODELS), each checked alone
+OURS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+        "LosPidController")
+#: ``--set`` parameters of the checklist runs where start values would leave hidden state unseen (our choice)
+CHECK_PARAMETERS = {
+    # the Gauss-Markov drift on, so that the RNG state matters (state.*, instances.two, reset.rerun)
+    "OceanDisturbance": {"gm_speed_sigma": 0.1, "gm_dir_sigma": 0.1, "gm_tau": 5.0},
+    # a faster surge funnel: on its cross-check inputs the controller leaves it at t = 0.27 s, after the
+    # checker saves the state (t = 0.16 s), so the funnel-exit counter and flag must come back with it
+    "PpcController": {"l_u": 4.0},
+    # under way, as in remus100-fins (u0 = 1.5 m/s, 1195 rpm): the fins act only with speed through the water
+    "Remus100Plant": {"u0": 1.5, "n0": 1195.0},
+}
+#: checks run with start values only, also for the models above: the cross-check is defined by the
+#: _in.csv and _ref.opt alone; with the drift on, the disturbance's sample path depends on the partition
+#: by design (one draw per step, exact in distribution, not pathwise)
+START_VALUES_ONLY = {"crosscheck.reference"}
+START_VALUES_ONLY_FOR = {"OceanDisturbance": {"steps.variable"}}
+#: the models whose outputs follow their inputs within a step (FEEDTHROUGH in the slave)
+FEEDTHROUGH = {"PpcController", "WrenchAllocator", "LosPidController"}
+
+
+def _plan(model: str) -> list[tuple[Options, list[str] | None]]:
+    """``(options, check ids)`` of the checker runs that together cover every check once."""
     d = REFERENCE / model
     inp = d / f"{model}_in.csv"
-    return Options(**OPTS, inputs=str(inp) if inp.exists() else None, ref=str(d / f"{model}_ref.csv"))
+    base = dict(OPTS, inputs=str(inp) if inp.exists() else None, ref=str(d / f"{model}_ref.csv"))
+    params = CHECK_PARAMETERS.get(model)
+    if not params:
+        return [(Options(**base), None)]
+    plain = sorted(START_VALUES_ONLY | START_VALUES_ONLY_FOR.get(model, set()))
+    return [(Options(**base, parameters=params), [c for c in sorted(REGISTRY) if c not in plain]),
+            (Options(**base), plain)]
 
 
-@pytest.fixture(scope="module")
-def our_reports(fmu_dir):
-    return {m: check_fmus([fmu_dir / f"{m}.fmu"], _our_options(m)).fmus[0]
-            for m in ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")}
+@pytest.fixture(scope="session")
+def checklist(fmu_dir) -> dict:
+    """model -> check id -> Outcome, for every check of the registry."""
+    out = {}
+    for m in OURS:
+        outcomes = {}
+        for opts, only in _plan(m):
+            f = check_fmus([fmu_dir / f"{m}.fmu"], opts, only).fmus[0]
+            assert f.readable, f.error
+            outcomes.update({c.id: o for c, o in f.results})
+        out[m] = outcomes
+    return out
 
 
-@pytest.mark.parametrize("model", ["AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory"])
-def test_our_fmus_pass_the_checklist(our_reports, model):
-    f = our_reports[model]
-    failed = {c.id: o.evidence for c, o in f.results if o.status == FAIL}
-    assert failed == {}
-    status = {c.id: o.status for c, o in f.results}
-    assert status["crosscheck.reference"] == PASS                  # the cross-check ran
-    assert status["state.serialize"] == PASS and status["steps.variable"] == PASS
-    assert {s for s in status.values()} <= {PASS, NA}
+@pytest.mark.parametrize("check_id", sorted(REGISTRY))
+@pytest.mark.parametrize("model", OURS)
+def test_our_fmus_pass_the_checklist(checklist, model, check_id):
+    o = checklist[model][check_id]
+    assert o.status in (PASS, NA), f"{model} {check_id}: {o.status}: {o.evidence} [{o.call}]"
+
+
+def test_the_checklist_ran_what_our_fmus_claim(checklist, fmu_models):
+    """Project expectations on the checker's own data: every claimed capability
+    was exercised (not n/a), the cross-check ran, hidden state was visible to
+    the state checks, and feedthrough is where the slaves declare it."""
+    assert set(OURS) == set(fmu_models)
+    for m, outcomes in checklist.items():
+        assert len(outcomes) == len(REGISTRY)
+        for c in ("crosscheck.reference", "state.get_set", "state.serialize", "steps.variable", "instances.two",
+                  "reset.rerun", "memory.lifecycles", "run.stop_time"):
+            assert outcomes[c].status == PASS, (m, c, outcomes[c].evidence)
+        for c in ("state.get_set", "state.serialize", "instances.two", "reset.rerun"):
+            assert "cannot see hidden state" not in outcomes[c].note, (m, c)
+        has_inputs = bool(fmu_models[m].inputs)
+        assert (outcomes["robust.nonfinite_inputs"].status == PASS) == has_inputs
+        if has_inputs:
+            # the template's policy, the same for every FMU: each non-finite input is accepted by the
+            # setter and the step is discarded (never fmi2OK with NaN outputs, never fatal)
+            cases = outcomes["robust.nonfinite_inputs"].details["cases"]
+            assert len(cases) == 3 * len(fmu_models[m].inputs)
+            assert {(c["set"], c["step"]) for c in cases} == {(0, 2)}, (m, cases[:3])
+            assert all(f"input {c['input']} = " in c["log"][0] and "is not finite" in c["log"][0] for c in cases)
+            moved = outcomes["structure.feedthrough"].details["moved"]
+            assert set(moved) == set(fmu_models[m].inputs)
+            assert any(moved.values()) == (m in FEEDTHROUGH), (m, moved)
+    # a call out of order that pythonfmu cannot refuse by status is refused in the log, stickily
+    seq = checklist["PpcController"]["sequence.set_output"]
+    assert "refused by the fmi2Error message logged during the call" in seq.evidence
+    assert "cannot set [" in seq.evidence and "fmi2Discard" in seq.evidence
+
+
+def test_the_checker_sets_parameters_and_refuses_unknown_ones(fmu_dir, tmp_path):
+    """``--set``: a parameter reaches the FMU (the reference moves with its radius), a name that is no
+    parameter, or a value not of its type, is an options error (exit 2 from the CLI)."""
+    from cosim.cli import main
+
+    fmu = fmu_dir / "ReferenceTrajectory.fmu"
+    ref = REFERENCE / "ReferenceTrajectory" / "ReferenceTrajectory_ref.csv"
+    only = ["crosscheck.reference"]
+    assert check_fmus([fmu], Options(ref=str(ref)), only).fmus[0].status_of(only[0]) == PASS
+    moved = check_fmus([fmu], Options(ref=str(ref), parameters={"radius": 49.0}), only).fmus[0]
+    assert moved.status_of(only[0]) == FAIL
+    assert "ref.x" in dict((c.id, o) for c, o in moved.results)[only[0]].evidence
+    with pytest.raises(OptionsError, match="'pose.x' is not a parameter of"):
+        check_fmus([fmu_dir / "PpcController.fmu"], Options(parameters={"pose.x": 1.0}), ["static.units"])
+    with pytest.raises(OptionsError, match=r"radius = 'wide': not a Real value"):
+        check_fmus([fmu], Options(parameters=[("radius", "wide")]), ["static.units"])
+    assert main(["check", str(fmu), "--only", "run.start_values", "--stop-time", "0.1", "--step", "0.01",
+                 "--set", "radius=30", "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "report.json").read_text())["options"]["parameters"] == [["radius", "30"]]
+    assert main(["check", str(fmu), "--set", "radius", "--out", str(tmp_path)]) == 2
+    assert main(["check", str(fmu), "--set", "no_such=1", "--out", str(tmp_path)]) == 2
 
 
 # --------------------------------------------------------------------------- static rules, registry, CLI

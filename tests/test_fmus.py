@@ -1,7 +1,10 @@
-"""The four FMUs, built once per session (fixture ``fmu_dir``), against their
+"""The FMUs, built once per session (fixture ``fmu_dir``), against their
 interface contract and the behaviour the model files promise.
 
-- the contract (names, causality, type, unit) is written here as data;
+- the contract (names, causality, type, unit) of the paper's four FMUs is
+  written here as data (the REMUS plant's, the allocator's and the LOS/PID
+  controller's are in test_remus100.py, test_allocation.py, test_lospid.py
+  and the README's tables); every FMU's Reals have units and descriptions;
 - each FMU runs alone in ``fmpy.simulate_fmu`` (plant and controller with a
   structured-array input) against analytic or numpy oracles;
 - the four, wired by name as in the paper, run out of the box with their
@@ -10,8 +13,9 @@ interface contract and the behaviour the model files promise.
 - every bad input of the status policy gives an error status, not a crash,
   with a message naming the variable, its value and what is allowed.
 
-The model-independent FMI checks (call sequence, state, variable steps,
-paths, cross-check references) are in tests/compliance/.
+The model-independent FMI checks are the checklist (tests/test_check.py:
+``python -m cosim check`` on every FMU) and tests/compliance/ (what the
+checklist cannot know: units, exact messages, parameters, paths).
 """
 
 from __future__ import annotations
@@ -21,11 +25,13 @@ import math
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
 from fmi_harness import (DISCARD, FATAL, MODELS, OK, Instance, Model, R_YAW90, assert_bitwise_equal,
                          controller_inputs, grid, plant_inputs, run, run_pair)
+
+#: the paper's loop: plant, controller, disturbance, reference (wired by name)
+PAPER4 = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
 
 # =========================================================================== the contract as data
 
@@ -110,12 +116,7 @@ def models(fmu_models) -> dict[str, Model]:
 
 # =========================================================================== static contract
 
-@pytest.mark.parametrize("model", MODELS)
-def test_validate_fmu_reports_no_problems(fmu_dir, model):
-    assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []
-
-
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", PAPER4)
 def test_contract_names_causality_type_and_units(models, model):
     m = models[model]
     got = {v.name: (v.causality, v.type, v.unit if v.type == "Real" else None) for v in m.md.modelVariables}
@@ -152,14 +153,16 @@ def test_default_experiment(models, model):
 
 
 def test_default_wiring_by_name_connects_every_input_once(models):
-    """Each input has exactly one source: an output of another FMU with the same name and unit."""
+    """In the paper's loop each input has exactly one source: an output of another FMU with the same
+    name and unit."""
+    four = {k: models[k] for k in PAPER4}
     outs = {}
-    for name, m in models.items():
+    for name, m in four.items():
         for v in m.md.modelVariables:
             if v.causality == "output":
                 outs.setdefault(v.name, []).append((name, v.unit))
     wiring = {}
-    for name, m in models.items():
+    for name, m in four.items():
         for v in m.md.modelVariables:
             if v.causality == "input":
                 src = [(s, u) for s, u in outs.get(v.name, []) if s != name]
@@ -256,7 +259,7 @@ def test_four_fmus_wired_as_in_the_paper_run_out_of_the_box(models):
     from auvppc.vehicle import TORPEDO_215
 
     h, n = 0.001, 2000
-    P = {k: Instance(models[k]) for k in MODELS}
+    P = {k: Instance(models[k]) for k in PAPER4}
     plant, ctrl, dis, ref = P["AuvPlant"], P["PpcController"], P["OceanDisturbance"], P["ReferenceTrajectory"]
     m_ctrl = models["PpcController"]
     ctrl_in = m_ctrl.inputs

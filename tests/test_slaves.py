@@ -21,13 +21,19 @@ _SOURCES = Path(__file__).resolve().parent.parent / "fmu_sources"   # the slave 
 if str(_SOURCES) not in sys.path:
     sys.path.insert(0, str(_SOURCES))
 
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 TYPES = {"Real": float, "Integer": int, "Boolean": bool}
 
 
 def _new(model: str):
     mod = importlib.import_module(model)
     return mod, getattr(mod, model)(instance_name="inproc", resources=".", logger=0, visible=False)
+
+
+def _vr(mod, model: str) -> dict[str, int]:
+    """name -> value reference: the template's table of the class (a module may also export it as ``VR``)."""
+    return getattr(mod, model)._VR
 
 
 def _errors(slave) -> list[str]:
@@ -46,6 +52,9 @@ def test_each_slave_runs_from_its_start_values(model):
     _start(s)
     for k in range(20):
         assert s.do_step(k * 0.001, 0.001) is True, _errors(s)
+        # one value per variable, by value reference: a slice written with the wrong length resizes it
+        # (Remus100Plant once wrote 30 outputs into 33 places and lost 3 values a step)
+        assert len(s._v) == len(mod.VARIABLES), (k, len(s._v))
     reals = [i for i, v in enumerate(mod.VARIABLES) if v.kind == "Real"]
     out = s.get_real(reals)
     assert len(out) == len(reals) and all(isinstance(x, float) and math.isfinite(x) for x in out)
@@ -119,7 +128,7 @@ def test_failures_are_logged_in_the_call_and_sticky_until_reset(model):
     _start(s)
     p = next(v.name for v in mod.VARIABLES if v.causality == "parameter" and v.kind == "Real")
     before = len(s.log_queue)
-    s.set_real([mod.VR[p]], [1.0])                               # a fixed parameter in step mode
+    s.set_real([_vr(mod, model)[p]], [1.0])                      # a fixed parameter in step mode
     errs = [m.msg for m in s.log_queue[before:]]
     assert len(errs) == 1 and f"cannot set ['{p}'] as Real in step mode" in errs[0]
     assert s.do_step(0.0, 0.001) is False
@@ -157,7 +166,9 @@ def test_named_value_references_follow_the_tables():
     """The slaves address variables by name (config.h style): the constants are the table positions."""
     for model in MODELS:
         mod = importlib.import_module(model)
-        assert mod.VR == {v.name: i for i, v in enumerate(mod.VARIABLES)}
+        table = {v.name: i for i, v in enumerate(mod.VARIABLES)}
+        assert _vr(mod, model) == table
+        assert getattr(mod, "VR", table) == table
     ppc = importlib.import_module("PpcController")
     assert [ppc.VARIABLES[i].name for i in range(*ppc._LAW_OUT.indices(len(ppc.VARIABLES)))][:3] == \
         ["tau.X", "tau.M", "tau.N"]

@@ -1,6 +1,6 @@
 """The FMUs need nothing on the host but a CPython 3 shared library.
 
-Three independent checks on each of the four built FMUs:
+Three independent checks on each of the built FMUs:
 
 - **static**: every ``import`` in every bundled source (the slave script,
   ``auvppc``, ``auvppc_fmi`` and pythonfmu's own bundled copy), found with
@@ -39,7 +39,8 @@ from pathlib import Path
 
 import pytest
 
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 BUNDLED = {"pythonfmu", "auvppc", "auvppc_fmi"}
 
 
@@ -60,6 +61,11 @@ def _variables(unzipped: Path) -> dict[str, tuple[int, str]]:
     root = ET.parse(unzipped / "modelDescription.xml").getroot()
     return {sv.get("name"): (int(sv.get("valueReference")), sv.get("causality"))
             for sv in root.iter("ScalarVariable")}
+
+
+def _reals(unzipped: Path) -> set[str]:
+    root = ET.parse(unzipped / "modelDescription.xml").getroot()
+    return {sv.get("name") for sv in root.iter("ScalarVariable") if sv.find("Real") is not None}
 
 
 # --------------------------------------------------------------------------- static
@@ -181,10 +187,10 @@ def test_each_fmu_runs_in_a_bare_interpreter(extracted, sources_at_t0, model):
     unzipped = extracted[model]
     vars_ = _variables(unzipped)
     inputs = [n for n, (_, c) in vars_.items() if c == "input"]
-    outputs = [n for n, (_, c) in vars_.items() if c == "output"
-               and not n.startswith("funnel.")]             # the Real outputs
-    given = {n: sources_at_t0.get(n, 0.0) for n in inputs}   # the controller: the plant's real pose
-    if model == "PpcController":
+    reals = _reals(unzipped)
+    outputs = [n for n, (_, c) in vars_.items() if c == "output" and n in reals]   # the Real outputs
+    given = {n: sources_at_t0.get(n, 0.0) for n in inputs}   # the controllers: the plant's real pose
+    if model in ("PpcController", "LosPidController"):
         assert set(given) - set(sources_at_t0) == set()
     report = _bare(unzipped, given, outputs)
     _check_modules(report, unzipped)

@@ -31,7 +31,8 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 #: the paper's t = 0 wrench (X, M, N) at its start and p_d(0), as the master computes it (issue 8)
 PAPER_WRENCH = (477.3159, 127.2898, -261.0132)
 
@@ -215,6 +216,10 @@ def _cases(models) -> dict:
         ["--first-step", "1e6", "--no-setup-stop"], 0.01, {"fmi2DoStep(first)": [2]},
         "step h = 1000000.0 s needs 999999999 RK4 substeps of h_int = 0.001 s, more than MAX_SUBSTEPS = 100000",
         False)
+    out[("Remus100Plant", "huge step")] = (
+        ["--first-step", "1e6", "--no-setup-stop"], 0.01, {"fmi2DoStep(first)": [2]},
+        "step h = 1000000.0 s needs 100000000 RK4 substeps of h_int = 0.01 s, more than MAX_SUBSTEPS = 100000",
+        False)
     out[("AuvPlant", "improper R0 (the paper's)")] = (
         [a for n, x in (("R0_11", 0), ("R0_12", 1)) for a in ("--set-init", f"r:{_vr(pl, n)}={x}")], 0.01,
         {"fmi2ExitInitializationMode": [0], "fmi2DoStep": [2]}, "R0 (R0_11..R0_33) has determinant -1", True)
@@ -251,7 +256,7 @@ def _case_ids():
     ids = [(m, n) for m in MODELS for n in names]
     ids += [("PpcController", n) for n in ("inadmissible start (origin, R = I)", "paper's literal funnels",
                                            "finite but absurd input")]
-    ids += [("AuvPlant", "huge step"), ("AuvPlant", "improper R0 (the paper's)"),
+    ids += [("AuvPlant", "huge step"), ("Remus100Plant", "huge step"), ("AuvPlant", "improper R0 (the paper's)"),
             ("OceanDisturbance", "n_sines above its bound"), ("OceanDisturbance", "negative seed"),
             ("ReferenceTrajectory", "shape outside its declared range")]
     return ids

@@ -1,4 +1,4 @@
-"""Fixtures of the FMI compliance suite: ONE suite, parametrized over the four FMUs."""
+"""Fixtures of the FMI compliance suite: ONE suite, parametrized over the project's seven FMUs."""
 
 import pytest
 
@@ -7,5 +7,5 @@ from fmi_harness import MODELS
 
 @pytest.fixture(params=MODELS)
 def model(request, fmu_models):
-    """Each of the four FMUs (extracted once per session)."""
+    """Each of the FMUs (extracted once per session)."""
     return fmu_models[request.param]

@@ -63,7 +63,10 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.logging import addLoggerProxy
 
 HERE = Path(__file__).resolve().parent
-MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
+#: the project's FMUs (cosim.build.MODELS): the paper's four, the REMUS 100 at actuator level and its
+#: allocator, the LOS/PID baseline
+MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
+          "LosPidController")
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
 # --------------------------------------------------------------------------- logging
@@ -358,6 +361,25 @@ def ppc_inputs(t: float) -> dict:
                              ref=helix(t))
 
 
+def remus_inputs(t: float) -> dict:
+    """Under way (with u0 = 1.5 m/s, n0 = 1195 rpm): propeller command about its start, slow fin
+    sinusoids, waves scaled to a 31-kg vehicle, a small current (all inputs of Remus100Plant)."""
+    d = {"cmd.n": 1195.0 + 50.0 * math.sin(0.3 * t), "cmd.delta_r": 0.05 * math.sin(0.5 * t),
+         "cmd.delta_s": 0.03 * math.cos(0.4 * t)}
+    for j, dof in enumerate("XYZKMN"):
+        d[f"wave.{dof}"] = 0.05 * math.sin(0.1 * t + j)
+    d.update({"current.x": 0.1 * math.sin(0.2 * t), "current.y": 0.2, "current.z": 0.0})
+    return d
+
+
+def allocator_inputs(t: float) -> dict:
+    """A REMUS-size wrench at about 1.5 m/s through the water (all inputs of WrenchAllocator); the yaw
+    moment exceeds what the rudder gives at times, so the saturation flags switch."""
+    return {"tau.X": 10.0 + 5.0 * math.sin(0.7 * t), "tau.M": 0.5 * math.sin(0.5 * t),
+            "tau.N": 3.0 * math.cos(0.3 * t), "nu.u": 1.5 + 0.2 * math.sin(0.2 * t),
+            "nu.v": 0.05 * math.sin(0.3 * t), "nu.w": 0.02 * math.cos(0.4 * t)}
+
+
 @dataclass(frozen=True)
 class Scenario:
     params: Mapping
@@ -375,6 +397,11 @@ SCENARIOS: dict[str, Scenario] = {
     # the Gauss-Markov drift on, so that the RNG state matters
     "OceanDisturbance": Scenario({"gm_speed_sigma": 0.1, "gm_dir_sigma": 0.1, "gm_tau": 5.0}, {}, None),
     "ReferenceTrajectory": Scenario({}, {}, None),
+    # the authors' notes: u0 > 0 and n0 for a meaningful run (the fins act only with speed through the water)
+    "Remus100Plant": Scenario({"u0": 1.5, "n0": 1195.0}, {}, remus_inputs),
+    "WrenchAllocator": Scenario({}, {}, allocator_inputs),
+    # exactly PpcController's inputs (its default input start values initialise fine too)
+    "LosPidController": Scenario({}, {}, ppc_inputs),
 }
 
 

@@ -5,11 +5,11 @@ The files are written only by ``scripts/make_reference_csvs.py``.  Here:
 - their form: ``<Model>_ref.opt`` readable by fmpy (StartTime, StopTime,
   StepSize, RelTol), ``<Model>_in.csv`` with exactly the FMU's inputs where it
   has any, ``<Model>_ref.csv`` with exactly its outputs, each under 200 kB;
-- the FMU rerun as the cross-check prescribes (fmpy.simulate_fmu with the
-  .opt and the _in.csv) passes fmpy's own epsilon-band validation
-  (``fmpy.util.validate_result``: no sample outside the band) and, tighter,
-  a tube of 1e-9 of each signal's scale; Integer and Boolean outputs exactly;
-- the script reproduces the checked-in files (same tube).
+- the script reproduces the checked-in files (a tube of 1e-9 of each signal's
+  scale; Integer and Boolean outputs exactly).
+
+That each FMU, rerun as the cross-check prescribes, reproduces its reference
+is ``crosscheck.reference`` of the checklist (tests/test_check.py).
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from fmpy import simulate_fmu
-from fmpy.util import read_csv, read_ref_opt_file, validate_result
+from fmpy.util import read_csv, read_ref_opt_file
+
+from fmi_harness import MODELS
 
 REFERENCE = Path(__file__).resolve().parent.parent / "reference"
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "make_reference_csvs.py"
@@ -53,15 +54,6 @@ def test_reference_files_have_the_cross_check_form(model):
     assert np.all(np.diff(r["time"]) > 0)
 
 
-def _rerun(model):
-    opt, inp, _ = _files(model.name)
-    o = read_ref_opt_file(str(opt))
-    sig = read_csv(str(inp)) if model.inputs else None
-    return simulate_fmu(str(model.unzip_dir), start_time=o["StartTime"], stop_time=o["StopTime"],
-                        output_interval=o["StepSize"], relative_tolerance=o["RelTol"], input=sig,
-                        output=model.outputs)
-
-
 def _tube_problems(res, ref) -> list[str]:
     """Columns of ``res`` off ``ref`` by more than RTOL of the signal's scale (exact for Integer/Boolean)."""
     out = []
@@ -76,18 +68,11 @@ def _tube_problems(res, ref) -> list[str]:
     return out
 
 
-def test_fmu_reproduces_its_reference(model):
-    res = _rerun(model)
-    ref = read_csv(str(_files(model.name)[2]))
-    assert validate_result(res, ref, stop_time=10.0) == 0        # fmpy: fraction of samples outside the band
-    assert _tube_problems(res, ref) == []
-
-
 def test_the_script_reproduces_the_checked_in_references(fmu_dir, tmp_path):
     p = subprocess.run([sys.executable, str(SCRIPT), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    for name in ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory"):
+    for name in MODELS:
         new, old = _files(name, tmp_path), _files(name, REFERENCE)
         assert new[0].read_text() == old[0].read_text()
         for k in (1, 2):

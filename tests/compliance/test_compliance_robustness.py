@@ -1,15 +1,16 @@
-"""Robustness, each FMU: non-finite inputs and out-of-range parameters give
+"""Robustness, each FMU, beyond the checklist: out-of-range parameters give
 the documented messages (never NaN outputs, never a crash), and FMU paths
 with spaces and non-ASCII characters.
 
-Status policy (fmu_sources/auvppc_fmi/__init__.py): a non-finite input is
-found at ``doStep``, which returns ``fmi2Discard`` with an error naming the
-input; a bad parameter is found at ``exitInitializationMode``, which logs the
-message as ``fmi2Error`` during that call, returns ``fmi2OK`` (all pythonfmu
-0.7.0 can return there without crashing the host) and leaves the instance in
-the error state: the next ``doStep`` is ``fmi2Discard`` with the message, and
-terminate and free work.  These cases run in child processes (a crash would
-be a failed test, not a dead pytest).
+Status policy (fmu_sources/auvppc_fmi/__init__.py): a bad parameter is found
+at ``exitInitializationMode``, which logs the message as ``fmi2Error`` during
+that call, returns ``fmi2OK`` (all pythonfmu 0.7.0 can return there without
+crashing the host) and leaves the instance in the error state: the next
+``doStep`` is ``fmi2Discard`` with the message, and terminate and free work.
+These cases run in child processes (a crash would be a failed test, not a
+dead pytest).  Non-finite inputs are ``robust.nonfinite_inputs`` of the
+checklist (tests/test_check.py); the template's exact message for them is
+tested in tests/test_fmus.py.
 
 Paths: pythonfmu 0.7.0 turns the resource URI into a path by replacing only
 ``%20``; fmpy passes ``Path.as_uri()``, which percent-encodes non-ASCII
@@ -24,31 +25,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmi_harness import (DISCARD, MODELS, OK, SCENARIOS, PAPER_INPUTS, Instance, grid, run_children,
-                         scenario_run)
+from fmi_harness import DISCARD, MODELS, OK, PAPER_INPUTS, grid, run_children, scenario_run
 
 NAN, INF = float("nan"), float("inf")
-
-
-# =========================================================================== non-finite inputs
-
-@pytest.mark.parametrize("bad", [NAN, INF, -INF], ids=["nan", "inf", "-inf"])
-@pytest.mark.parametrize("name", [m for m in MODELS if SCENARIOS[m].inputs])   # the sources have no inputs
-def test_every_non_finite_input_is_discarded_with_its_name(fmu_models, name, bad):
-    model = fmu_models[name]
-    sc = SCENARIOS[model.name]
-    good = sc.inputs(0.0)
-    with Instance(model) as i:
-        assert sc.start(i) == OK
-        for k, name in enumerate(model.inputs):
-            assert i.set({name: bad}) == OK
-            assert i.step(0.0, 0.01) == DISCARD, name
-            assert i.errors[-1] == (f"{model.name} '{i.name}': input {name} = {bad!r} is not finite; "
-                                    f"inputs must be finite numbers")
-            assert i.set({name: good[name]}) == OK
-        assert len(i.errors) == len(model.inputs)
-        assert i.step(0.0, 0.01) == OK                             # and the instance is fine
-        assert np.isfinite(np.array(i.get(model.outputs), dtype=float)).all()
 
 
 # =========================================================================== parameters
@@ -75,6 +54,21 @@ PARAMETERS = {
                             ({"start_x": 0.0, "start_y": 1.0}, None, "must not be parallel to the axis"),
                             ({"omega": INF}, None, "omega = inf must be finite"),
                             ({"shape": 5}, None, "shape = 5 must be 0 (helix) or 1 (line)")],
+    "Remus100Plant": [({"m": -1.0}, None, "m = -1.0 kg must be > 0"),
+                      ({"h_int": -0.001}, None, "h_int = -0.001 s must be > 0 (the largest RK4 substep)"),
+                      ({"R0_13": 0.5}, None, "R0 (R0_11..R0_33) is not orthonormal"),
+                      ({"n0": 1e6}, None, "n0 = 1000000.0 rpm must be within +-n_max = 1525.0 rpm"),
+                      ({"delta_max_r": 2.0}, None, "delta_max_r = 2.0 rad must be < pi/2"),
+                      ({"u0": INF}, None, "u0 = inf must be finite")],
+    "WrenchAllocator": [({"U_min": 0.0}, None, "U_min = 0.0 m/s must be a finite number > 0"),
+                        ({"n_max": -1.0}, None, "n_max = -1.0 rpm must be > 0"),
+                        ({"delta_max_s": 2.0}, None, "delta_max_s = 2.0 rad must be < pi/2"),
+                        ({"U_min": NAN}, None, "U_min = nan must be finite")],
+    "LosPidController": [({"u_max": 0.0}, None, "u_min = 0.0 and u_max = 0.0 m/s must satisfy 0 <= u_min < u_max"),
+                         ({"theta_max": 2.0}, None, "theta_max = 2.0 rad must be in (0, pi/2)"),
+                         ({"T_f": -1.0}, None, "T_f = -1.0 s must be >= 0"),
+                         ({"X_max": NAN}, None, "X_max = nan must be finite"),
+                         ({}, {"pose.R11": 2.0}, "initial pose.R11..pose.R33 is not orthonormal")],
 }
 
 _PARAM_CHILD = """

@@ -1,26 +1,24 @@
-"""The FMI 2.0 calling sequence, each FMU:
+"""The FMI 2.0 calling sequence, beyond the checklist:
 
-- instantiate, setup, init, steps, terminate, free repeated 100 times in one
-  process (a child) with bounded memory growth, and no growth per step;
-- calls out of order give the documented status, the message, and no crash,
-  through ``fmi2Terminate`` and ``fmi2FreeInstance``.  Every case runs in its
-  own child process: a crash is a failed test, not a dead pytest.  Per the
-  template's status policy, a wrong ``doStep`` is ``fmi2Discard`` with a logged
-  error and the instance stays usable; any other call out of order returns
-  ``fmi2OK`` (pythonfmu 0.7.0 can return nothing else there without crashing
-  the host) with an ``fmi2Error`` message logged during that call, and leaves
-  the instance in the error state: the next ``doStep`` is ``fmi2Discard`` with
-  the stored message, until ``fmi2Reset``.
+- no memory growth per step (each FMU, a child process);
+- the template's exact messages and statuses for calls out of order, on one
+  FMU (the template, ``fmu_sources/auvppc_fmi``, is shared by all seven).
+  Every case runs in its own child process: a crash is a failed test, not a
+  dead pytest.  Per the template's status policy, a wrong ``doStep`` is
+  ``fmi2Discard`` with a logged error and the instance stays usable; any
+  other call out of order returns ``fmi2OK`` (pythonfmu 0.7.0 can return
+  nothing else there without crashing the host) with an ``fmi2Error`` message
+  logged during that call, and leaves the instance in the error state: the
+  next ``doStep`` is ``fmi2Discard`` with the stored message, until
+  ``fmi2Reset``.
 
-Memory bounds (stated; the measured values are printed with ``-s``):
+That every call out of order is refused, on every FMU, and the memory bound
+over repeated lifecycles are checks of the checklist (``sequence.*``,
+``memory.lifecycles``; tests/test_check.py).
 
-- 100 full cycles after 10 warm-up cycles: RSS grows by less than 8 MB.
-  Measured: 1.3-2.5 MB, linear, 13-25 kB per cycle.  It is not
-  ours: tracemalloc puts it in fmi2Instantiate, where pythonfmu 0.7.0
-  executes the slave module again and keeps each new class object alive, and
-  it adds the resources folder to ``sys.path`` on every instantiation.
-- 20,000 steps of one instance after 2,000 warm-up steps: less than 0.5 MB
-  (measured 0.0 MB): stepping, getting and setting do not leak.
+Memory bound (stated; the measured values are printed with ``-s``): 20,000
+steps of one instance after 2,000 warm-up steps grow the resident memory by
+less than 0.5 MB (measured 0.0 MB): stepping, getting and setting do not leak.
 """
 
 from __future__ import annotations
@@ -29,8 +27,9 @@ import pytest
 
 from fmi_harness import DISCARD, MODELS, OK, run_children
 
-CYCLE_BOUND_MB = 8.0
 STEP_BOUND_MB = 0.5
+#: the FMU the template's messages are checked on: inputs, feedthrough, parameters (any would do)
+TEMPLATE_MODEL = "WrenchAllocator"
 
 _MEMORY = """
 import gc
@@ -42,26 +41,7 @@ def rss():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * page
 
-pts = grid(0.05, 0.001)
 statuses = set()
-
-def cycle():
-    i = Instance(m)
-    statuses.add(sc.start(i))
-    run(i, pts, m.outputs[:3], sc.inputs)
-    statuses.add(i.call("terminate"))
-    i.free()
-
-for _ in range(10):
-    cycle()
-gc.collect()
-r0 = rss()
-growth = []
-for k in range(100):
-    cycle()
-    if k % 25 == 24:
-        gc.collect()
-        growth.append((rss() - r0) / 1e6)
 i = Instance(m)
 statuses.add(sc.start(i))
 h = 0.001
@@ -76,8 +56,7 @@ for k in range(22000):
     statuses.add(i.step(k * h, h))
     i.get(names)
 gc.collect()
-RESULT.update(cycles_mb=growth, steps_mb=(rss() - r1) / 1e6, statuses=sorted(statuses),
-              errors=len(i.errors), warnings=len(i.warnings))
+RESULT.update(steps_mb=(rss() - r1) / 1e6, statuses=sorted(statuses), errors=len(i.errors))
 i.terminate_and_free()
 """
 
@@ -88,14 +67,12 @@ def memory(fmu_models):
     return run_children(jobs, timeout=300)
 
 
-def test_repeated_calling_sequence_has_bounded_memory(memory, model):
+def test_stepping_does_not_grow_memory(memory, model):
     child = memory[model.name]
     assert child.result is not None, child.describe()
     r = child.result
-    print(f"\n{model.name}: RSS growth after 25/50/75/100 cycles: "
-          + ", ".join(f"{g:.2f}" for g in r["cycles_mb"]) + f" MB; over 20,000 steps: {r['steps_mb']:.2f} MB")
+    print(f"\n{model.name}: RSS growth over 20,000 steps: {r['steps_mb']:.2f} MB")
     assert r["statuses"] == [OK]
-    assert r["cycles_mb"][-1] < CYCLE_BOUND_MB
     assert r["steps_mb"] < STEP_BOUND_MB
     assert r["errors"] == 0
 
@@ -184,35 +161,6 @@ STICKY = {"enterInitializationMode twice", "exitInitializationMode before enter"
           "setupExperiment after initialization", "terminate before initialization", "set an output",
           "terminate twice", "unknown value reference (get)", "unknown value reference (set)"}
 
-#: getReal after setReal without doStep: model-specific by design.
-GET_AFTER_SET = {
-    # direct feedthrough (legal in FMI 2.0): the outputs follow the new inputs at once, at the
-    # current communication point; the doStep that follows evaluates the same law on them
-    "PpcController": (
-        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); held = i.get(m.outputs[:9])\n"
-        "new = {k: v + (0.5 if k == 'pose.x' else 0.0) for k, v in sc.inputs(0.01).items()}\n"
-        "rec(i.set(new)); fresh = i.get(m.outputs[:9]); again = i.get(m.outputs[:9])\n"
-        "rec(i.step(0.01, 0.01)); stepped = i.get(m.outputs[:9])\n"
-        "RESULT['unchanged'] = fresh == again and fresh == stepped; RESULT['moved'] = fresh != held",
-        [OK, OK, OK, OK], []),
-    # no feedthrough: outputs are the state at the current time; new inputs act in the next doStep
-    "AuvPlant": (
-        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); before = i.get(m.outputs)\n"
-        "rec(i.set({k: 10 * v + 1 for k, v in sc.inputs(0.01).items()})); after = i.get(m.outputs)\n"
-        "RESULT['unchanged'] = before == after; rec(i.step(0.01, 0.01))\n"
-        "RESULT['moved'] = i.get(m.outputs) != after",
-        [OK, OK, OK, OK], []),
-    # no inputs: the only variables one could set in step mode are fixed parameters -> refused
-    "OceanDisturbance": (
-        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set({'current_y': -1.0}))",
-        [OK, OK, OK], ["cannot set ['current_y'] as Real in step mode",
-                          "only inputs can be set after initialization; parameters are fixed"]),
-    "ReferenceTrajectory": (
-        "rec(sc.start(i)); rec(i.step(0.0, 0.01)); rec(i.set({'radius': 10.0}))",
-        [OK, OK, OK], ["cannot set ['radius'] as Real in step mode",
-                          "only inputs can be set after initialization; parameters are fixed"]),
-}
-
 _EPILOGUE = """
 RESULT["next_step"] = i.step(123.0, 0.01)    # in the error state: Discard with the stored message
 RESULT["errors"] = i.errors
@@ -223,49 +171,31 @@ RESULT["freed"] = True
 """
 
 
-def _all_cases():
-    for m in MODELS:
-        for c in CASES:
-            yield m, c
-        yield m, "getReal after setReal without doStep"
-
-
-def _case(model: str, case: str):
-    return GET_AFTER_SET[model] if case == "getReal after setReal without doStep" else CASES[case]
-
-
 @pytest.fixture(scope="module")
 def out_of_order(fmu_models):
-    jobs = {}
-    for m, c in _all_cases():
-        body = _PRELUDE + _case(m, c)[0] + "\n" + _EPILOGUE
-        jobs[(m, c)] = (body, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir)})
+    m = fmu_models[TEMPLATE_MODEL]
+    jobs = {c: (_PRELUDE + body + "\n" + _EPILOGUE, {"fmu": str(m.fmu), "unzip": str(m.unzip_dir)})
+            for c, (body, _, _) in CASES.items()}
     return run_children(jobs)
 
 
-@pytest.mark.parametrize("case", [*CASES, "getReal after setReal without doStep"])
-def test_call_out_of_order_gives_an_error_status_and_no_crash(out_of_order, model, case):
-    _, statuses, fragments = _case(model.name, case)
-    child = out_of_order[(model.name, case)]
+@pytest.mark.parametrize("case", list(CASES))
+def test_call_out_of_order_gives_the_templates_status_and_message(out_of_order, case):
+    _, statuses, fragments = CASES[case]
+    child = out_of_order[case]
     assert child.result is not None, child.describe()
     r = child.result
     assert r["s"] == statuses
     assert r["terminate"] == OK and r["freed"]
     errors = r["errors"][:-1]                   # the last one is the probe doStep's
-    if fragments:
-        # every failure is logged by the template as "<model> '<instance>': ..." during the call
-        hits = [e for e in errors if all(f in e for f in fragments)]
-        assert hits, f"no error has all of {fragments}: {r['errors']}"
-        assert hits[0].startswith(f"{model.name} '{r['name']}': ")
-    else:
-        assert errors == []
+    # every failure is logged by the template as "<model> '<instance>': ..." during the call
+    hits = [e for e in errors if all(f in e for f in fragments)]
+    assert hits, f"no error has all of {fragments}: {r['errors']}"
+    assert hits[0].startswith(f"{TEMPLATE_MODEL} '{r['name']}': ")
     probe = r["errors"][-1]
     assert r["next_step"] == DISCARD
-    if case in STICKY or (case.startswith("getReal after") and model.name in ("OceanDisturbance",
-                                                                               "ReferenceTrajectory")):
-        assert probe.startswith(f"{model.name} '{r['name']}': fmi2DoStep refused: the instance is in the "
+    if case in STICKY:
+        assert probe.startswith(f"{TEMPLATE_MODEL} '{r['name']}': fmi2DoStep refused: the instance is in the "
                                 f"error state since: ") and all(f in probe for f in fragments), probe
     else:
         assert "error state" not in probe, probe
-    if case == "getReal after setReal without doStep" and model.name in ("AuvPlant", "PpcController"):
-        assert r["unchanged"] and r["moved"]

@@ -1,7 +1,12 @@
-"""Static compliance of each FMU: fmpy validation, fmu-manipulation-toolbox's
-``fmutool -check``, units and descriptions, the FMI 2.0 causality /
-variability / initial table, the model structure, and honest capability
-flags (each flag set to true is exercised by a named test)."""
+"""Static compliance of each FMU, beyond the checklist: fmu-manipulation-toolbox's
+``fmutool -check``, SI units and descriptions, and honest capability flags
+(each flag set to true is exercised by a named check of the checklist or a
+named test here).
+
+fmpy's validation, the causality / variability / initial table and the model
+structure are checks of the checklist (``static.validate``,
+``static.variables``, ``static.structure``, ``structure.feedthrough``), run on
+every FMU by ``tests/test_check.py``."""
 
 from __future__ import annotations
 
@@ -14,8 +19,9 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pytest
-from fmpy.validation import validate_fmu
 
+from cosim.engine.check import REGISTRY
+from cosim.engine.check.static import legality_problems
 from fmi_harness import OK, SCENARIOS, Instance, grid, make_callbacks, run
 
 FMUTOOL = Path(sys.executable).parent / "fmutool"
@@ -26,10 +32,6 @@ def _md_root(model) -> ET.Element:
 
 
 # =========================================================================== validators
-
-def test_validate_fmu_is_clean(model):
-    assert validate_fmu(str(model.fmu)) == []
-
 
 def _fmutool_check(fmu: Path) -> subprocess.CompletedProcess:
     return subprocess.run([str(FMUTOOL), "-input", str(fmu), "-check"], capture_output=True, text=True, timeout=120)
@@ -63,7 +65,7 @@ def _broken_copy(model, tmp_path) -> Path:
 
 
 def test_the_checkers_catch_an_illegal_combination(fmu_models, tmp_path):
-    """Sensitivity: fmutool -check and our own table reject a deliberately broken copy."""
+    """Sensitivity: fmutool -check and the checklist's table (static.variables) reject a deliberately broken copy."""
     m = fmu_models["AuvPlant"]
     broken = _broken_copy(m, tmp_path)
     assert _fmutool_check(broken).returncode == 7
@@ -78,7 +80,9 @@ def test_the_checkers_catch_an_illegal_combination(fmu_models, tmp_path):
 SI = {"1": {}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1},
       "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2}, "kg": {"kg": 1},
       "kg.m2": {"kg": 1, "m": 2}, "kg/s": {"kg": 1, "s": -1}, "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-      "s": {"s": 1}, "1/s": {"s": -1}}
+      "s": {"s": 1}, "1/s": {"s": -1}, "rpm": {"rad": 1, "s": -1}, "s/m": {"s": 1, "m": -1}}
+#: BaseUnit factors other than 1 (rpm: 2 pi / 60 rad/s, the FMI 2.0 standard's own example)
+FACTOR = {"rpm": 0.10471975511965977}
 
 
 def test_every_variable_has_a_description_and_every_real_a_defined_si_unit(model):
@@ -86,8 +90,10 @@ def test_every_variable_has_a_description_and_every_real_a_defined_si_unit(model
     units = {}
     for u in root.iter("Unit"):
         base = u.find("BaseUnit")
-        units[u.get("name")] = {k: int(v) for k, v in (base.attrib if base is not None else {}).items()
-                                if k != "factor" and k != "offset"}
+        attrib = base.attrib if base is not None else {}
+        units[u.get("name")] = {k: int(v) for k, v in attrib.items() if k != "factor" and k != "offset"}
+        assert float(attrib.get("factor", 1.0)) == FACTOR.get(u.get("name"), 1.0), u.get("name")
+        assert float(attrib.get("offset", 0.0)) == 0.0, u.get("name")
     for sv in root.iter("ScalarVariable"):
         name = sv.get("name")
         assert (sv.get("description") or "").strip(), f"{name} has no description"
@@ -101,89 +107,18 @@ def test_every_variable_has_a_description_and_every_real_a_defined_si_unit(model
     assert set(units) == used, "UnitDefinitions lists units no variable uses"
 
 
-# =========================================================================== FMI 2.0 table
-
-#: FMI 2.0.4 sec. 2.2.7: allowed variability per causality.
-VARIABILITY = {"parameter": {"fixed", "tunable"}, "calculatedParameter": {"fixed", "tunable"},
-               "input": {"discrete", "continuous"}, "output": {"constant", "discrete", "continuous"},
-               "local": {"constant", "fixed", "tunable", "discrete", "continuous"},
-               "independent": {"continuous"}}
-#: allowed ``initial`` per (causality, variability); absent key: ``initial`` must not be given.
-INITIAL = {("parameter", "fixed"): {"exact"}, ("parameter", "tunable"): {"exact"},
-           ("calculatedParameter", "fixed"): {"calculated", "approx"},
-           ("calculatedParameter", "tunable"): {"calculated", "approx"},
-           ("output", "constant"): {"exact"}, ("output", "discrete"): {"calculated", "exact", "approx"},
-           ("output", "continuous"): {"calculated", "exact", "approx"},
-           ("local", "constant"): {"exact"}, ("local", "fixed"): {"calculated", "approx"},
-           ("local", "tunable"): {"calculated", "approx"},
-           ("local", "discrete"): {"calculated", "exact", "approx"},
-           ("local", "continuous"): {"calculated", "exact", "approx"}}
-DEFAULT_INITIAL = {("parameter", "fixed"): "exact", ("parameter", "tunable"): "exact",
-                   ("output", "constant"): "exact", ("local", "constant"): "exact"}
-
-
-def legality_problems(root: ET.Element) -> list[str]:
-    out = []
-    for sv in root.iter("ScalarVariable"):
-        name = sv.get("name")
-        caus = sv.get("causality", "local")
-        var = sv.get("variability", "continuous")
-        typ = next(iter(sv)).tag
-        if var not in VARIABILITY[caus]:
-            out.append(f"{name}: {caus}/{var} is not an allowed combination")
-        if var == "continuous" and typ != "Real":
-            out.append(f"{name}: only Real variables can be continuous ({typ}/{var})")
-        initial = sv.get("initial")
-        allowed = INITIAL.get((caus, var))
-        if initial is not None and (allowed is None or initial not in allowed):
-            out.append(f"{name}: initial={initial} not allowed for {caus}/{var}")
-        eff = initial or DEFAULT_INITIAL.get((caus, var), "calculated" if allowed else None)
-        has_start = next(iter(sv)).get("start") is not None
-        if (caus == "input" or eff in ("exact", "approx")) and not has_start:
-            out.append(f"{name}: {caus}/{var} with initial={eff} needs a start value")
-        if eff == "calculated" and caus != "input" and has_start:
-            out.append(f"{name}: initial=calculated must not have a start value")
-    return out
-
-
-def test_causality_variability_initial_and_start_are_legal(model):
-    assert legality_problems(_md_root(model)) == []
-
-
-def test_model_structure_lists_outputs_and_their_dependencies(model):
-    """Outputs and InitialUnknowns list exactly the outputs; dependencies name
-    inputs only: all of them for the direct-feedthrough controller, none for
-    the others (their outputs follow from their state)."""
-    root = _md_root(model)
-    svs = list(root.iter("ScalarVariable"))
-    index = {i + 1: sv for i, sv in enumerate(svs)}
-    outputs = {i for i, sv in index.items() if sv.get("causality") == "output"}
-    inputs = {i for i, sv in index.items() if sv.get("causality") == "input"}
-    ms = root.find("ModelStructure")
-    listed = [int(u.get("index")) for u in ms.find("Outputs")]
-    assert sorted(listed) == sorted(outputs) and len(listed) == len(set(listed))
-    assert {int(u.get("index")) for u in ms.find("InitialUnknowns")} == outputs
-    for u in ms.find("Outputs"):
-        deps = {int(d) for d in (u.get("dependencies") or "").split()}
-        if model.name == "PpcController":
-            assert deps == inputs, index[int(u.get("index"))].get("name")
-        else:
-            assert deps == set(), index[int(u.get("index"))].get("name")
-
-
 # =========================================================================== capability flags
 
-#: flag -> (module, test) that exercises it.  A flag that is true (or, for
-#: canBeInstantiatedOnlyOncePerProcess, false: the claim "many instances")
-#: without an entry here fails test_every_claimed_capability_is_exercised.
+#: flag -> the check of the checklist (tests/test_check.py runs it on every FMU) or the (module, test)
+#: here that exercises it.  A flag that is true (or, for canBeInstantiatedOnlyOncePerProcess, false: the
+#: claim "many instances") without an entry here fails test_every_claimed_capability_is_exercised.
 COVERAGE = {
-    "canHandleVariableCommunicationStepSize": ("test_compliance_steps", "test_variable_step_partition_matches_fixed_steps"),
-    "canGetAndSetFMUstate": ("test_compliance_state", "test_get_set_state_round_trip_is_bitwise"),
-    "canSerializeFMUstate": ("test_compliance_state", "test_serialize_round_trip_is_bitwise"),
+    "canHandleVariableCommunicationStepSize": "steps.variable",
+    "canGetAndSetFMUstate": "state.get_set",
+    "canSerializeFMUstate": "state.serialize",
     "needsExecutionTool": ("test_compliance_static", "test_needs_execution_tool_is_honest"),
     "canNotUseMemoryManagementFunctions": ("test_compliance_static", "test_uses_no_memory_callbacks"),
-    "many instances per process (canBeInstantiatedOnlyOncePerProcess=false)":
-        ("test_compliance_instances", "test_two_instances_are_independent_and_equal_sequential_runs"),
+    "many instances per process (canBeInstantiatedOnlyOncePerProcess=false)": "instances.two",
 }
 
 
@@ -201,6 +136,9 @@ def test_every_claimed_capability_is_exercised(model):
     unmapped = [c for c in claims if c not in COVERAGE]
     assert not unmapped, f"{model.name} claims {unmapped} but no test exercises it"
     for c in claims:
+        if isinstance(COVERAGE[c], str):
+            assert COVERAGE[c] in REGISTRY, f"{c}: the checklist has no check {COVERAGE[c]!r}"
+            continue
         module, test = COVERAGE[c]
         assert callable(getattr(importlib.import_module(module), test, None)), f"{c}: {module}::{test} is missing"
     # what the build options say (cosim/build.py OPTIONS) is what is claimed
