@@ -578,16 +578,19 @@ def standalone(models):
     from fmi_harness import run_children
 
     jobs = {(m, e): (_STANDALONE, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir), "engine": e})
-            for m in MODELS for e in ("fmpy", "libcosim")}
+            for m in PAPER4 for e in ("fmpy", "libcosim")}
     return run_children(jobs, timeout=300)
 
 
 @pytest.mark.parametrize("engine", ["fmpy", "libcosim"])
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", PAPER4)
 def test_each_fmu_runs_its_default_experiment_alone_with_only_start_values(standalone, model, engine):
     """Issue 8: ``fmpy.simulate_fmu`` and libcosim (the FMU alone) over the
-    DefaultExperiment (200 s at 1 ms), nothing set: no error, no crash.  (The
-    compiled C host runs the same in tests/chost/.)"""
+    DefaultExperiment (200 s at 1 ms), nothing set: no error, no crash.  The
+    paper's four here; all seven run the same 200 s in the compiled C host
+    (tests/chost/), and at start values in fmpy in the checklist's
+    ``run.start_values`` (tests/test_check.py).  (Each run here is 200,000
+    Python-level steps: the other three would add about a minute of CPU.)"""
     if engine == "libcosim":
         pytest.importorskip("libcosimpy")
     child = standalone[(model, engine)]
