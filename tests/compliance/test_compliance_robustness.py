@@ -136,6 +136,10 @@ i.terminate_and_free()
 PATHS = {"spaces": ("dir with space/sub dir", False),
          "non-ASCII, host passes a raw UTF-8 file URI": ("dir with space/ünï", True),
          "non-ASCII, fmpy's percent-encoded URI": ("dir with space/ünï", False)}
+#: the known failure (percent-encoded non-ASCII URI) is in pythonfmu's C++ wrapper, the same binary in
+#: every FMU, before any of our Python runs: shown on one FMU
+KNOWN_FAILURE = "non-ASCII, fmpy's percent-encoded URI"
+KNOWN_FAILURE_MODEL = "ReferenceTrajectory"
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +147,8 @@ def path_children(fmu_models, tmp_path_factory):
     root = tmp_path_factory.mktemp("paths")
     jobs = {(m, p): (_PATH_CHILD, {"fmu": str(fmu_models[m].fmu), "base": str(root / m / str(j) / sub),
                                    "raw_uri": raw})
-            for m in MODELS for j, (p, (sub, raw)) in enumerate(PATHS.items())}
+            for m in MODELS for j, (p, (sub, raw)) in enumerate(PATHS.items())
+            if p != KNOWN_FAILURE or m == KNOWN_FAILURE_MODEL}
     return run_children(jobs)
 
 
@@ -164,15 +169,16 @@ def test_fmu_in_a_path_with_spaces_and_non_ascii_runs(path_children, model, path
 @pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0 decodes only %20 in the resource URI; fmpy "
                                        "percent-encodes non-ASCII, so the slave module is not found and "
                                        "fmi2Instantiate segfaults")
-def test_fmu_in_a_non_ascii_path_runs_with_fmpys_uri(path_children, model):
-    _check_path_run(model, path_children[(model.name, "non-ASCII, fmpy's percent-encoded URI")])
+def test_fmu_in_a_non_ascii_path_runs_with_fmpys_uri(path_children, fmu_models):
+    model = fmu_models[KNOWN_FAILURE_MODEL]
+    _check_path_run(model, path_children[(model.name, KNOWN_FAILURE)])
 
 
-def test_non_ascii_path_with_fmpys_uri_fails_inside_fmi2instantiate(path_children, model):
+def test_non_ascii_path_with_fmpys_uri_fails_inside_fmi2instantiate(path_children):
     """Where the known failure above happens today: a signal inside
     fmi2Instantiate, before any Python of ours runs (so nothing in fmu_sources
     can catch it)."""
-    child = path_children[(model.name, "non-ASCII, fmpy's percent-encoded URI")]
+    child = path_children[(KNOWN_FAILURE_MODEL, KNOWN_FAILURE)]
     if child.result is not None:
         pytest.skip("instantiation works now; the strict xfail above reports it")
     assert "@@INSTANTIATED@@" not in child.stdout

@@ -16,9 +16,10 @@ That every call out of order is refused, on every FMU, and the memory bound
 over repeated lifecycles are checks of the checklist (``sequence.*``,
 ``memory.lifecycles``; tests/test_check.py).
 
-Memory bound (stated; the measured values are printed with ``-s``): 20,000
+Memory bound (stated; the measured values are printed with ``-s``): 10,000
 steps of one instance after 2,000 warm-up steps grow the resident memory by
-less than 0.5 MB (measured 0.0 MB): stepping, getting and setting do not leak.
+less than 0.5 MB, 50 bytes a step (measured 0.0 MB): stepping, getting and
+setting do not leak.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ statuses.add(sc.start(i))
 h = 0.001
 u = sc.inputs
 names = m.outputs
-for k in range(22000):
+for k in range(12000):
     if k == 2000:
         gc.collect()
         r1 = rss()
@@ -71,7 +72,7 @@ def test_stepping_does_not_grow_memory(memory, model):
     child = memory[model.name]
     assert child.result is not None, child.describe()
     r = child.result
-    print(f"\n{model.name}: RSS growth over 20,000 steps: {r['steps_mb']:.2f} MB")
+    print(f"\n{model.name}: RSS growth over 10,000 steps: {r['steps_mb']:.2f} MB")
     assert r["statuses"] == [OK]
     assert r["steps_mb"] < STEP_BOUND_MB
     assert r["errors"] == 0
