@@ -423,35 +423,39 @@ INIT_FAILURES = {
 
 _INIT_CHILD = """
 m = Model(ARGS["fmu"], ARGS["unzip"])
-i = Instance(m)
-RESULT["status"] = i.init(ARGS["params"], ARGS["inputs"])
-RESULT["init_errors"] = list(i.errors)
-RESULT["step"] = i.step(0.0, 0.001)
-RESULT["name"] = i.name
-RESULT["errors"] = i.errors
-RESULT["terminate"] = i.call("terminate")
-i.free()
-RESULT["freed"] = True
+RESULT["cases"] = {}
+for case, (params, inputs) in ARGS["cases"].items():
+    i = Instance(m)
+    r = {"status": i.init(params, inputs)}
+    r["init_errors"] = list(i.errors)
+    r["step"] = i.step(0.0, 0.001)
+    r["name"] = i.name
+    r["errors"] = i.errors
+    r["terminate"] = i.call("terminate")
+    i.free()
+    r["freed"] = True
+    RESULT["cases"][case] = r
 """
 
 
 @pytest.fixture(scope="module")
 def init_failures(models):
-    """Each case in its own child process (a crash would be a failed test, not a dead pytest)."""
+    """One child process per FMU, its cases one after the other in fresh instances (a crash would be a
+    failed test, not a dead pytest; the template never raises, so a case cannot spoil the next)."""
     from fmi_harness import run_children
 
-    jobs = {(m, c): (_INIT_CHILD, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir),
-                                   "params": params, "inputs": inputs})
-            for m, cases in INIT_FAILURES.items() for c, (params, inputs, _) in cases.items()}
+    jobs = {m: (_INIT_CHILD, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir),
+                              "cases": {c: (params, inputs) for c, (params, inputs, _) in cases.items()}})
+            for m, cases in INIT_FAILURES.items()}
     return run_children(jobs)
 
 
 @pytest.mark.parametrize("model,case", [(m, c) for m, cs in INIT_FAILURES.items() for c in cs])
 def test_inadmissible_parameters_fail_initialization_with_a_message(init_failures, model, case):
     _, _, fragments = INIT_FAILURES[model][case]
-    child = init_failures[(model, case)]
+    child = init_failures[model]
     assert child.result is not None, child.describe()          # no crash, through terminate and free
-    r = child.result
+    r = child.result["cases"][case]
     # pythonfmu 0.7.0 can return only OK here: the failure is the fmi2Error message logged during
     # exitInitializationMode, and the error state it leaves (template policy)
     assert r["status"] == OK and len(r["init_errors"]) == 1

@@ -71,16 +71,20 @@ PARAMETERS = {
                          ({}, {"pose.R11": 2.0}, "initial pose.R11..pose.R33 is not orthonormal")],
 }
 
+#: one child per FMU runs its cases one after the other, each in a fresh instance (the template never
+#: raises, so no case can leave the process unusable for the next; a crash fails that FMU's cases)
 _PARAM_CHILD = """
 m = Model(ARGS["fmu"], ARGS["unzip"])
-i = Instance(m)
-inputs = PAPER_INPUTS if ARGS["inputs"] == "paper" else ARGS["inputs"]
-RESULT.update(status=i.init(ARGS["params"], inputs), name=i.name)
-RESULT["step"] = i.step(0.0, 0.001)
-RESULT["errors"] = i.errors
-RESULT["terminate"] = i.call("terminate")
-i.free()
-RESULT["freed"] = True
+RESULT["cases"] = []
+for params, inputs in ARGS["cases"]:
+    i = Instance(m)
+    r = {"status": i.init(params, PAPER_INPUTS if inputs == "paper" else inputs), "name": i.name}
+    r["step"] = i.step(0.0, 0.001)
+    r["errors"] = i.errors
+    r["terminate"] = i.call("terminate")
+    i.free()
+    r["freed"] = True
+    RESULT["cases"].append(r)
 """
 
 
@@ -88,20 +92,22 @@ RESULT["freed"] = True
 def parameter_children(fmu_models):
     jobs = {}
     for m, cases in PARAMETERS.items():
-        for k, (params, inputs, _) in enumerate(cases):
+        args = []
+        for params, inputs, _ in cases:
             if isinstance(inputs, dict) and m == "PpcController":
                 inputs = {**PAPER_INPUTS, **inputs}
-            jobs[(m, k)] = (_PARAM_CHILD, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir),
-                                           "params": params, "inputs": inputs})
+            args.append((params, inputs))
+        jobs[m] = (_PARAM_CHILD, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir),
+                                  "cases": args})
     return run_children(jobs)
 
 
 @pytest.mark.parametrize("name,k", [(m, k) for m, cases in PARAMETERS.items() for k in range(len(cases))],
                          ids=[f"{m}-{c[2][:40]}" for m, cases in PARAMETERS.items() for c in cases])
 def test_out_of_range_parameter_fails_initialization_with_its_message(parameter_children, name, k):
-    child = parameter_children[(name, k)]
+    child = parameter_children[name]
     assert child.result is not None, child.describe()
-    r = child.result
+    r = child.result["cases"][k]
     assert r["status"] == OK and r["step"] == DISCARD and r["terminate"] == OK and r["freed"]
     assert len(r["errors"]) == 2
     assert r["errors"][0].startswith(f"{name} '{r['name']}': cannot initialize: ")
