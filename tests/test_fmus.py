@@ -1,7 +1,10 @@
-"""The four FMUs, built once per session (fixture ``fmu_dir``), against their
+"""The FMUs, built once per session (fixture ``fmu_dir``), against their
 interface contract and the behaviour the model files promise.
 
-- the contract (names, causality, type, unit) is written here as data;
+- the contract (names, causality, type, unit) of the paper's four FMUs is
+  written here as data (the REMUS plant's, the allocator's and the LOS/PID
+  controller's are in test_remus100.py, test_allocation.py, test_lospid.py
+  and the README's tables); every FMU's Reals have units and descriptions;
 - each FMU runs alone in ``fmpy.simulate_fmu`` (plant and controller with a
   structured-array input) against analytic or numpy oracles;
 - the four, wired by name as in the paper, run out of the box with their
@@ -10,8 +13,9 @@ interface contract and the behaviour the model files promise.
 - every bad input of the status policy gives an error status, not a crash,
   with a message naming the variable, its value and what is allowed.
 
-The model-independent FMI checks (call sequence, state, variable steps,
-paths, cross-check references) are in tests/compliance/.
+The model-independent FMI checks are the checklist (tests/test_check.py:
+``python -m cosim check`` on every FMU) and tests/compliance/ (what the
+checklist cannot know: units, exact messages, parameters, paths).
 """
 
 from __future__ import annotations
@@ -21,11 +25,13 @@ import math
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.validation import validate_fmu
 from numpy.testing import assert_allclose
 
 from fmi_harness import (DISCARD, FATAL, MODELS, OK, Instance, Model, R_YAW90, assert_bitwise_equal,
                          controller_inputs, grid, plant_inputs, run, run_pair)
+
+#: the paper's loop: plant, controller, disturbance, reference (wired by name)
+PAPER4 = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory")
 
 # =========================================================================== the contract as data
 
@@ -110,12 +116,7 @@ def models(fmu_models) -> dict[str, Model]:
 
 # =========================================================================== static contract
 
-@pytest.mark.parametrize("model", MODELS)
-def test_validate_fmu_reports_no_problems(fmu_dir, model):
-    assert validate_fmu(str(fmu_dir / f"{model}.fmu")) == []
-
-
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", PAPER4)
 def test_contract_names_causality_type_and_units(models, model):
     m = models[model]
     got = {v.name: (v.causality, v.type, v.unit if v.type == "Real" else None) for v in m.md.modelVariables}
@@ -152,14 +153,16 @@ def test_default_experiment(models, model):
 
 
 def test_default_wiring_by_name_connects_every_input_once(models):
-    """Each input has exactly one source: an output of another FMU with the same name and unit."""
+    """In the paper's loop each input has exactly one source: an output of another FMU with the same
+    name and unit."""
+    four = {k: models[k] for k in PAPER4}
     outs = {}
-    for name, m in models.items():
+    for name, m in four.items():
         for v in m.md.modelVariables:
             if v.causality == "output":
                 outs.setdefault(v.name, []).append((name, v.unit))
     wiring = {}
-    for name, m in models.items():
+    for name, m in four.items():
         for v in m.md.modelVariables:
             if v.causality == "input":
                 src = [(s, u) for s, u in outs.get(v.name, []) if s != name]
@@ -256,7 +259,7 @@ def test_four_fmus_wired_as_in_the_paper_run_out_of_the_box(models):
     from auvppc.vehicle import TORPEDO_215
 
     h, n = 0.001, 2000
-    P = {k: Instance(models[k]) for k in MODELS}
+    P = {k: Instance(models[k]) for k in PAPER4}
     plant, ctrl, dis, ref = P["AuvPlant"], P["PpcController"], P["OceanDisturbance"], P["ReferenceTrajectory"]
     m_ctrl = models["PpcController"]
     ctrl_in = m_ctrl.inputs
@@ -420,35 +423,39 @@ INIT_FAILURES = {
 
 _INIT_CHILD = """
 m = Model(ARGS["fmu"], ARGS["unzip"])
-i = Instance(m)
-RESULT["status"] = i.init(ARGS["params"], ARGS["inputs"])
-RESULT["init_errors"] = list(i.errors)
-RESULT["step"] = i.step(0.0, 0.001)
-RESULT["name"] = i.name
-RESULT["errors"] = i.errors
-RESULT["terminate"] = i.call("terminate")
-i.free()
-RESULT["freed"] = True
+RESULT["cases"] = {}
+for case, (params, inputs) in ARGS["cases"].items():
+    i = Instance(m)
+    r = {"status": i.init(params, inputs)}
+    r["init_errors"] = list(i.errors)
+    r["step"] = i.step(0.0, 0.001)
+    r["name"] = i.name
+    r["errors"] = i.errors
+    r["terminate"] = i.call("terminate")
+    i.free()
+    r["freed"] = True
+    RESULT["cases"][case] = r
 """
 
 
 @pytest.fixture(scope="module")
 def init_failures(models):
-    """Each case in its own child process (a crash would be a failed test, not a dead pytest)."""
+    """One child process per FMU, its cases one after the other in fresh instances (a crash would be a
+    failed test, not a dead pytest; the template never raises, so a case cannot spoil the next)."""
     from fmi_harness import run_children
 
-    jobs = {(m, c): (_INIT_CHILD, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir),
-                                   "params": params, "inputs": inputs})
-            for m, cases in INIT_FAILURES.items() for c, (params, inputs, _) in cases.items()}
+    jobs = {m: (_INIT_CHILD, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir),
+                              "cases": {c: (params, inputs) for c, (params, inputs, _) in cases.items()}})
+            for m, cases in INIT_FAILURES.items()}
     return run_children(jobs)
 
 
 @pytest.mark.parametrize("model,case", [(m, c) for m, cs in INIT_FAILURES.items() for c in cs])
 def test_inadmissible_parameters_fail_initialization_with_a_message(init_failures, model, case):
     _, _, fragments = INIT_FAILURES[model][case]
-    child = init_failures[(model, case)]
+    child = init_failures[model]
     assert child.result is not None, child.describe()          # no crash, through terminate and free
-    r = child.result
+    r = child.result["cases"][case]
     # pythonfmu 0.7.0 can return only OK here: the failure is the fmi2Error message logged during
     # exitInitializationMode, and the error state it leaves (template policy)
     assert r["status"] == OK and len(r["init_errors"]) == 1
@@ -575,16 +582,19 @@ def standalone(models):
     from fmi_harness import run_children
 
     jobs = {(m, e): (_STANDALONE, {"fmu": str(models[m].fmu), "unzip": str(models[m].unzip_dir), "engine": e})
-            for m in MODELS for e in ("fmpy", "libcosim")}
+            for m in PAPER4 for e in ("fmpy", "libcosim")}
     return run_children(jobs, timeout=300)
 
 
 @pytest.mark.parametrize("engine", ["fmpy", "libcosim"])
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", PAPER4)
 def test_each_fmu_runs_its_default_experiment_alone_with_only_start_values(standalone, model, engine):
     """Issue 8: ``fmpy.simulate_fmu`` and libcosim (the FMU alone) over the
-    DefaultExperiment (200 s at 1 ms), nothing set: no error, no crash.  (The
-    compiled C host runs the same in tests/chost/.)"""
+    DefaultExperiment (200 s at 1 ms), nothing set: no error, no crash.  The
+    paper's four here; all seven run the same 200 s in the compiled C host
+    (tests/chost/), and at start values in fmpy in the checklist's
+    ``run.start_values`` (tests/test_check.py).  (Each run here is 200,000
+    Python-level steps: the other three would add about a minute of CPU.)"""
     if engine == "libcosim":
         pytest.importorskip("libcosimpy")
     child = standalone[(model, engine)]

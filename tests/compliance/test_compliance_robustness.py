@@ -1,15 +1,16 @@
-"""Robustness, each FMU: non-finite inputs and out-of-range parameters give
+"""Robustness, each FMU, beyond the checklist: out-of-range parameters give
 the documented messages (never NaN outputs, never a crash), and FMU paths
 with spaces and non-ASCII characters.
 
-Status policy (fmu_sources/auvppc_fmi/__init__.py): a non-finite input is
-found at ``doStep``, which returns ``fmi2Discard`` with an error naming the
-input; a bad parameter is found at ``exitInitializationMode``, which logs the
-message as ``fmi2Error`` during that call, returns ``fmi2OK`` (all pythonfmu
-0.7.0 can return there without crashing the host) and leaves the instance in
-the error state: the next ``doStep`` is ``fmi2Discard`` with the message, and
-terminate and free work.  These cases run in child processes (a crash would
-be a failed test, not a dead pytest).
+Status policy (fmu_sources/auvppc_fmi/__init__.py): a bad parameter is found
+at ``exitInitializationMode``, which logs the message as ``fmi2Error`` during
+that call, returns ``fmi2OK`` (all pythonfmu 0.7.0 can return there without
+crashing the host) and leaves the instance in the error state: the next
+``doStep`` is ``fmi2Discard`` with the message, and terminate and free work.
+These cases run in child processes (a crash would be a failed test, not a
+dead pytest).  Non-finite inputs are ``robust.nonfinite_inputs`` of the
+checklist (tests/test_check.py); the template's exact message for them is
+tested in tests/test_fmus.py.
 
 Paths: pythonfmu 0.7.0 turns the resource URI into a path by replacing only
 ``%20``; fmpy passes ``Path.as_uri()``, which percent-encodes non-ASCII
@@ -24,31 +25,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fmi_harness import (DISCARD, MODELS, OK, SCENARIOS, PAPER_INPUTS, Instance, grid, run_children,
-                         scenario_run)
+from fmi_harness import DISCARD, MODELS, OK, PAPER_INPUTS, grid, run_children, scenario_run
 
 NAN, INF = float("nan"), float("inf")
-
-
-# =========================================================================== non-finite inputs
-
-@pytest.mark.parametrize("bad", [NAN, INF, -INF], ids=["nan", "inf", "-inf"])
-@pytest.mark.parametrize("name", [m for m in MODELS if SCENARIOS[m].inputs])   # the sources have no inputs
-def test_every_non_finite_input_is_discarded_with_its_name(fmu_models, name, bad):
-    model = fmu_models[name]
-    sc = SCENARIOS[model.name]
-    good = sc.inputs(0.0)
-    with Instance(model) as i:
-        assert sc.start(i) == OK
-        for k, name in enumerate(model.inputs):
-            assert i.set({name: bad}) == OK
-            assert i.step(0.0, 0.01) == DISCARD, name
-            assert i.errors[-1] == (f"{model.name} '{i.name}': input {name} = {bad!r} is not finite; "
-                                    f"inputs must be finite numbers")
-            assert i.set({name: good[name]}) == OK
-        assert len(i.errors) == len(model.inputs)
-        assert i.step(0.0, 0.01) == OK                             # and the instance is fine
-        assert np.isfinite(np.array(i.get(model.outputs), dtype=float)).all()
 
 
 # =========================================================================== parameters
@@ -75,18 +54,37 @@ PARAMETERS = {
                             ({"start_x": 0.0, "start_y": 1.0}, None, "must not be parallel to the axis"),
                             ({"omega": INF}, None, "omega = inf must be finite"),
                             ({"shape": 5}, None, "shape = 5 must be 0 (helix) or 1 (line)")],
+    "Remus100Plant": [({"m": -1.0}, None, "m = -1.0 kg must be > 0"),
+                      ({"h_int": -0.001}, None, "h_int = -0.001 s must be > 0 (the largest RK4 substep)"),
+                      ({"R0_13": 0.5}, None, "R0 (R0_11..R0_33) is not orthonormal"),
+                      ({"n0": 1e6}, None, "n0 = 1000000.0 rpm must be within +-n_max = 1525.0 rpm"),
+                      ({"delta_max_r": 2.0}, None, "delta_max_r = 2.0 rad must be < pi/2"),
+                      ({"u0": INF}, None, "u0 = inf must be finite")],
+    "WrenchAllocator": [({"U_min": 0.0}, None, "U_min = 0.0 m/s must be a finite number > 0"),
+                        ({"n_max": -1.0}, None, "n_max = -1.0 rpm must be > 0"),
+                        ({"delta_max_s": 2.0}, None, "delta_max_s = 2.0 rad must be < pi/2"),
+                        ({"U_min": NAN}, None, "U_min = nan must be finite")],
+    "LosPidController": [({"u_max": 0.0}, None, "u_min = 0.0 and u_max = 0.0 m/s must satisfy 0 <= u_min < u_max"),
+                         ({"theta_max": 2.0}, None, "theta_max = 2.0 rad must be in (0, pi/2)"),
+                         ({"T_f": -1.0}, None, "T_f = -1.0 s must be >= 0"),
+                         ({"X_max": NAN}, None, "X_max = nan must be finite"),
+                         ({}, {"pose.R11": 2.0}, "initial pose.R11..pose.R33 is not orthonormal")],
 }
 
+#: one child per FMU runs its cases one after the other, each in a fresh instance (the template never
+#: raises, so no case can leave the process unusable for the next; a crash fails that FMU's cases)
 _PARAM_CHILD = """
 m = Model(ARGS["fmu"], ARGS["unzip"])
-i = Instance(m)
-inputs = PAPER_INPUTS if ARGS["inputs"] == "paper" else ARGS["inputs"]
-RESULT.update(status=i.init(ARGS["params"], inputs), name=i.name)
-RESULT["step"] = i.step(0.0, 0.001)
-RESULT["errors"] = i.errors
-RESULT["terminate"] = i.call("terminate")
-i.free()
-RESULT["freed"] = True
+RESULT["cases"] = []
+for params, inputs in ARGS["cases"]:
+    i = Instance(m)
+    r = {"status": i.init(params, PAPER_INPUTS if inputs == "paper" else inputs), "name": i.name}
+    r["step"] = i.step(0.0, 0.001)
+    r["errors"] = i.errors
+    r["terminate"] = i.call("terminate")
+    i.free()
+    r["freed"] = True
+    RESULT["cases"].append(r)
 """
 
 
@@ -94,20 +92,22 @@ RESULT["freed"] = True
 def parameter_children(fmu_models):
     jobs = {}
     for m, cases in PARAMETERS.items():
-        for k, (params, inputs, _) in enumerate(cases):
+        args = []
+        for params, inputs, _ in cases:
             if isinstance(inputs, dict) and m == "PpcController":
                 inputs = {**PAPER_INPUTS, **inputs}
-            jobs[(m, k)] = (_PARAM_CHILD, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir),
-                                           "params": params, "inputs": inputs})
+            args.append((params, inputs))
+        jobs[m] = (_PARAM_CHILD, {"fmu": str(fmu_models[m].fmu), "unzip": str(fmu_models[m].unzip_dir),
+                                  "cases": args})
     return run_children(jobs)
 
 
 @pytest.mark.parametrize("name,k", [(m, k) for m, cases in PARAMETERS.items() for k in range(len(cases))],
                          ids=[f"{m}-{c[2][:40]}" for m, cases in PARAMETERS.items() for c in cases])
 def test_out_of_range_parameter_fails_initialization_with_its_message(parameter_children, name, k):
-    child = parameter_children[(name, k)]
+    child = parameter_children[name]
     assert child.result is not None, child.describe()
-    r = child.result
+    r = child.result["cases"][k]
     assert r["status"] == OK and r["step"] == DISCARD and r["terminate"] == OK and r["freed"]
     assert len(r["errors"]) == 2
     assert r["errors"][0].startswith(f"{name} '{r['name']}': cannot initialize: ")
@@ -142,6 +142,10 @@ i.terminate_and_free()
 PATHS = {"spaces": ("dir with space/sub dir", False),
          "non-ASCII, host passes a raw UTF-8 file URI": ("dir with space/ünï", True),
          "non-ASCII, fmpy's percent-encoded URI": ("dir with space/ünï", False)}
+#: the known failure (percent-encoded non-ASCII URI) is in pythonfmu's C++ wrapper, the same binary in
+#: every FMU, before any of our Python runs: shown on one FMU
+KNOWN_FAILURE = "non-ASCII, fmpy's percent-encoded URI"
+KNOWN_FAILURE_MODEL = "ReferenceTrajectory"
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +153,8 @@ def path_children(fmu_models, tmp_path_factory):
     root = tmp_path_factory.mktemp("paths")
     jobs = {(m, p): (_PATH_CHILD, {"fmu": str(fmu_models[m].fmu), "base": str(root / m / str(j) / sub),
                                    "raw_uri": raw})
-            for m in MODELS for j, (p, (sub, raw)) in enumerate(PATHS.items())}
+            for m in MODELS for j, (p, (sub, raw)) in enumerate(PATHS.items())
+            if p != KNOWN_FAILURE or m == KNOWN_FAILURE_MODEL}
     return run_children(jobs)
 
 
@@ -170,15 +175,16 @@ def test_fmu_in_a_path_with_spaces_and_non_ascii_runs(path_children, model, path
 @pytest.mark.xfail(strict=True, reason="pythonfmu 0.7.0 decodes only %20 in the resource URI; fmpy "
                                        "percent-encodes non-ASCII, so the slave module is not found and "
                                        "fmi2Instantiate segfaults")
-def test_fmu_in_a_non_ascii_path_runs_with_fmpys_uri(path_children, model):
-    _check_path_run(model, path_children[(model.name, "non-ASCII, fmpy's percent-encoded URI")])
+def test_fmu_in_a_non_ascii_path_runs_with_fmpys_uri(path_children, fmu_models):
+    model = fmu_models[KNOWN_FAILURE_MODEL]
+    _check_path_run(model, path_children[(model.name, KNOWN_FAILURE)])
 
 
-def test_non_ascii_path_with_fmpys_uri_fails_inside_fmi2instantiate(path_children, model):
+def test_non_ascii_path_with_fmpys_uri_fails_inside_fmi2instantiate(path_children):
     """Where the known failure above happens today: a signal inside
     fmi2Instantiate, before any Python of ours runs (so nothing in fmu_sources
     can catch it)."""
-    child = path_children[(model.name, "non-ASCII, fmpy's percent-encoded URI")]
+    child = path_children[(KNOWN_FAILURE_MODEL, KNOWN_FAILURE)]
     if child.result is not None:
         pytest.skip("instantiation works now; the strict xfail above reports it")
     assert "@@INSTANTIATED@@" not in child.stdout
