@@ -226,14 +226,14 @@ def test_worker_rows_for_pass_funnel_exit_init_failure_and_invalid(paper_system)
     # rho_r(0) = 4 lowers the first yaw torque and the loop leaves the yaw-rate funnel (README)
     row = C._worker(_task(paper_system, {"controller.rho_r_0": 4.0}))
     assert row["outcome"] == "funnel-exit" and row["violations"] >= 1
-    # read from the recorded xi.* (data, not the log text), to the recording interval of 10 ms
-    assert row["first_exit_source"] == "recording" and "r" in row["first_exit_channels"].split("+")
+    # read from the controller's funnel.first_exit_* outputs (data, not the log text), exactly
+    assert row["first_exit_source"] == "outputs" and "r" in row["first_exit_channels"].split("+")
     assert 0.05 < row["first_exit_t"] < 0.3 and row["peak_r"] >= 1.0
     strict = C._worker(_task(paper_system, {"controller.rho_r_0": 4.0, "controller.strict": True}))
     assert strict["outcome"] == "funnel-exit" and "strict = true" in strict["error"]
     assert strict["first_exit_source"] == "strict" and strict["first_exit_channels"] == "r"
-    # the strict stop is the exact communication point; the recording sees it within one interval
-    assert 0.0 <= row["first_exit_t"] - strict["first_exit_t"] < 0.01 + 1e-9
+    # the strict stop is the exact communication point, and so is the outputs' first exit
+    assert row["first_exit_t"] == pytest.approx(strict["first_exit_t"], abs=1e-12)
     # an inadmissible start: the surge axis points away from the reference (Assumption 1b)
     bad = C._worker(_task(paper_system, C.run_overrides(paper_system, {"initial.yaw": -90.0})))
     assert bad["outcome"] == "init-failed" and "Assumption 1b" in bad["error"] and bad["steps"] == 0

@@ -178,10 +178,6 @@ PORTS: dict[str, tuple[Port, ...]] = {
         actuators("cmd"),
         wrench("alloc", "XMN"),
     ),
-    "LosPidController": (
-        *_CONTROLLER_IN,
-        wrench("tau", "XMN"),
-    ),
 }
 
 
