@@ -54,7 +54,9 @@ def _pick(cls, params: Mapping[str, Any], extra: tuple[str, ...] = (), what: str
 
 @dataclass
 class MonolithicResult:
-    """Recorded signals (every ``record_every`` steps) and timing."""
+    """Recorded signals (every ``record_every`` steps, :data:`COLUMNS`: the state
+    at t_k, before the step from t_k, with R row-major, the wrench, errors and
+    normalized errors the law computed from it, and p_d(t_k)) and timing."""
 
     data: np.ndarray
     wall_time: float
@@ -65,8 +67,9 @@ class MonolithicResult:
     first_exit_channel: int = 0
 
 
-COLUMNS = ("time", "x", "y", "z", "u", "v", "w", "p", "q", "r", "X", "M", "N",
-           "e_d", "e_o", "e_t", "xi_d", "xi_o", "xi_t", "xi_u", "xi_q", "xi_r")
+COLUMNS = ("time", "x", "y", "z", *(f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)),
+           "u", "v", "w", "p", "q", "r", "X", "M", "N",
+           "e_d", "e_o", "e_t", "xi_d", "xi_o", "xi_t", "xi_u", "xi_q", "xi_r", "x_d", "y_d", "z_d")
 
 
 def run_monolithic(plant_params: Mapping[str, Any] | None = None,
@@ -121,7 +124,7 @@ def run_monolithic(plant_params: Mapping[str, Any] | None = None,
             raise RuntimeError(f"monolithic loop: funnel exit at t = {t!r}: {viol}")
         update(t, xi, viol)
         if k % record_every == 0:
-            data[row] = (t, x[0], x[1], x[2], *x[7:13], *tau, *err, *xi)
+            data[row] = (t, x[0], x[1], x[2], *R, *x[7:13], *tau, *err, *xi, *ref)
             row += 1
         u = tau_prev if jacobi else tau
         tau_prev = tau

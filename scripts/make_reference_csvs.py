@@ -94,39 +94,21 @@ def allocator_inputs() -> dict[str, list[float]]:
 
 
 def controller_inputs(h: float = 1e-3) -> dict[str, list[float]]:
-    """The paper's closed loop on the core (defaults everywhere), sampled at STEP."""
-    from auvppc import disturbance as dist
-    from auvppc import plant
-    from auvppc.control import PpcLaw, PpcParams
-    from auvppc.trajectory import Trajectory, TrajectoryParams
-    from auvppc.vehicle import TORPEDO_215
+    """The paper's closed loop on the core (defaults everywhere; :func:`cosim.monolithic.run_monolithic`),
+    sampled at STEP."""
+    from cosim.monolithic import run_monolithic
 
-    law, traj = PpcLaw(PpcParams()), Trajectory(TrajectoryParams())
-    D = dist.DisturbanceParams()
-    table, drift = dist.draw_waves(D), dist.CurrentDrift(D)
-    par = TORPEDO_215.as_tuple()
-    x = plant.initial_state((-65.0, -15.0, 5.0), (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 6)
-    names = ([f"pose.{c}" for c in "xyz"] + [f"pose.R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
-             + ["nu.u", "nu.q", "nu.r"] + [f"ref.{c}" for c in "xyz"])
-    cols = {n: [] for n in names}
     per = int(round(STEP / h))
-    worst = 0.0
-    for k in range(N * per + 1):
-        t = k * h
-        R = plant.rotation(x)
-        ref = traj(t)
-        if k % per == 0:
-            for n, v in zip(names, (x[0], x[1], x[2], *R, x[7], x[11], x[12], *ref)):
-                cols[n].append(float(v))
-        if k == N * per:
-            break
-        tau, _, _, xi, _, violated = law.evaluate(t, x[0], x[1], x[2], R, x[7], x[11], x[12], *ref)
-        if violated:
-            raise RuntimeError(f"the core closed loop left its funnels at t = {t} s ({violated})")
-        worst = max(worst, max(abs(v) for v in xi))
-        x = plant.advance(t, x, tau + dist.waves(t, table) + drift.current(), par, h, h)
-    print(f"PpcController inputs: closed loop at h = {h} s, peak |xi| = {worst:.3f}")
-    return cols
+    mono = run_monolithic(step=h, stop_time=N * STEP + h, record_every=per)
+    if mono.violations:
+        raise RuntimeError(f"the core closed loop left its funnels at t = {mono.first_exit_time} s")
+    d = mono.data[:N + 1]
+    cols = {f"pose.{c}": d[c] for c in "xyz"}
+    cols.update({f"pose.R{i}{j}": d[f"R{i}{j}"] for i in (1, 2, 3) for j in (1, 2, 3)})
+    cols.update({"nu.u": d["u"], "nu.q": d["q"], "nu.r": d["r"]})
+    cols.update({f"ref.{c}": d[f"{c}_d"] for c in "xyz"})
+    print(f"PpcController inputs: closed loop at h = {h} s, peak |xi| = {max(mono.peak_xi):.3f}")
+    return {k: [float(x) for x in v] for k, v in cols.items()}
 
 
 def _literal(v) -> str:

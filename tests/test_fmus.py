@@ -252,12 +252,6 @@ def test_four_fmus_wired_as_in_the_paper_run_out_of_the_box(models):
     """Defaults only.  Gauss-Seidel at h = 1 ms for 2 s (findings.md sec. 2):
     sources, then controller (reads plant and reference at t_k), then plant.
     Compared with the same loop written on the pure core, and the funnels hold."""
-    from auvppc import disturbance as dist
-    from auvppc import plant as core_plant
-    from auvppc.control import PpcLaw, PpcParams
-    from auvppc.trajectory import Trajectory, TrajectoryParams
-    from auvppc.vehicle import TORPEDO_215
-
     h, n = 0.001, 2000
     P = {k: Instance(models[k]) for k in PAPER4}
     plant, ctrl, dis, ref = P["AuvPlant"], P["PpcController"], P["OceanDisturbance"], P["ReferenceTrajectory"]
@@ -296,19 +290,13 @@ def test_four_fmus_wired_as_in_the_paper_run_out_of_the_box(models):
     assert abs(e_o[0]) > 0.68 and abs(e_o[-1]) < 0.1   # it turned toward the reference (e_o(0) = -0.688)
     assert pos[-1][3] > 1.0                            # and surges toward it
 
-    # the same loop on the core (same order, same zero-order hold)
-    law, traj = PpcLaw(PpcParams()), Trajectory(TrajectoryParams())
-    D = dist.DisturbanceParams()
-    table, drift = dist.draw_waves(D), dist.CurrentDrift(D)
-    par = TORPEDO_215.as_tuple()
-    x = core_plant.initial_state((-65.0, -15.0, 5.0), R_YAW90, (0.0,) * 6)
-    core = []
-    for k in range(n):
-        t = k * h
-        R = core_plant.rotation(x)
-        tau = law.evaluate(t, x[0], x[1], x[2], R, x[7], x[11], x[12], *traj(t))[0]
-        x = core_plant.advance(t, x, tau + dist.waves(t, table) + drift.current(), par, h, 0.001)
-        core.append((x[0], x[1], x[2], x[7]))
+    # the same loop on the core (same order, same zero-order hold): the monolithic oracle,
+    # whose row k is the state at t_k, before the step that pos[k] ends
+    from cosim.monolithic import run_monolithic
+
+    mono = run_monolithic(step=h, stop_time=n * h, record_every=1).data
+    core = np.column_stack([mono[c][1:] for c in ("x", "y", "z", "u")])
+    pos = pos[:-1]
     assert_allclose(np.array(pos), np.array(core), rtol=0, atol=1e-9)
 
 
