@@ -121,18 +121,11 @@ class AuvPlant(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
-        if h > self._h_max and plant.substeps(h, self._h_int) > MAX_SUBSTEPS:
-            self._error(f"step h = {h!r} s needs {plant.substeps(h, self._h_int)} RK4 substeps of "
-                        f"h_int = {self._h_int!r} s, more than MAX_SUBSTEPS = {MAX_SUBSTEPS} per doStep "
-                        f"(about 1.2 s of computation); split the step into steps of at most "
-                        f"{self._h_max!r} s or raise h_int")
+        if h > self._h_max and self._refuse_costly_step(h, self._h_int, plant.substeps, MAX_SUBSTEPS,
+                                                        "about 1.2 s of computation"):
             return False
         x = plant.advance(t, self._x, self._v[_IN], self._par, h, self._h_int)
-        s = sum(x)
-        if not (s - s == 0.0):
-            self._error(f"the state became non-finite in [{t!r}, {t + h!r}]; the inputs were "
-                        f"{dict(zip([s.name for s in VARIABLES[_IN]], self._v[_IN]))}; reduce h_int or "
-                        f"check the inputs' magnitude")
+        if not self._finite_state(x, t, h, _IN):
             return False
         self._x = x
         self._outputs_from_state()

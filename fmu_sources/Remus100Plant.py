@@ -191,19 +191,11 @@ class Remus100Plant(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
-        if h > MAX_SUBSTEPS * self._h_int and core.substeps(h, self._h_int) > MAX_SUBSTEPS:
-            self._error(f"step h = {h!r} s needs {core.substeps(h, self._h_int)} RK4 substeps of "
-                        f"h_int = {self._h_int!r} s, more than MAX_SUBSTEPS = {MAX_SUBSTEPS} per doStep "
-                        f"(about 4 s of computation); split the step into steps of at most "
-                        f"{MAX_SUBSTEPS * self._h_int!r} s or raise h_int")
+        if h > MAX_SUBSTEPS * self._h_int and self._refuse_costly_step(h, self._h_int, core.substeps, MAX_SUBSTEPS,
+                                                                       "about 4 s of computation"):
             return False
-        U = self._v[0:_N_IN]
-        x = core.advance(t, self._x, U, self._c, h, self._h_int)
-        s = sum(x)
-        if not (s - s == 0.0):
-            self._error(f"the state became non-finite in [{t!r}, {t + h!r}]; the inputs were "
-                        f"{dict(zip([s.name for s in VARIABLES[:_N_IN]], U))}; reduce h_int or "
-                        f"check the inputs' magnitude")
+        x = core.advance(t, self._x, self._v[0:_N_IN], self._c, h, self._h_int)
+        if not self._finite_state(x, t, h, slice(0, _N_IN)):
             return False
         self._x = x
         self._outputs_from_state()

@@ -323,6 +323,29 @@ class AuvFmuBase(_PyFmuSlave):
         hosts (fmpy's logger among them), a '#' draws FMI Library warnings."""
         super().log(escape_log(msg), status, category)
 
+    def _refuse_costly_step(self, h: float, h_int: float, substeps, max_substeps: int, cost: str) -> bool:
+        """True, after logging why, if ``doStep(h)`` needs more than ``max_substeps``
+        integrator substeps of ``h_int`` (``substeps(h, h_int)``); ``cost`` says
+        what that many take, e.g. ``"about 1.2 s of computation"``."""
+        n = substeps(h, h_int)
+        if n <= max_substeps:
+            return False
+        self._error(f"step h = {h!r} s needs {n} RK4 substeps of h_int = {h_int!r} s, more than "
+                    f"MAX_SUBSTEPS = {max_substeps} per doStep ({cost}); split the step into steps of at "
+                    f"most {max_substeps * h_int!r} s or raise h_int")
+        return True
+
+    def _finite_state(self, x, t: float, h: float, inputs: slice) -> bool:
+        """True if every entry of the state ``x`` after ``[t, t + h]`` is finite; else log
+        the inputs of the step and return False."""
+        s = sum(x)
+        if s - s == 0.0:
+            return True
+        self._error(f"the state became non-finite in [{t!r}, {t + h!r}]; the inputs were "
+                    f"{dict(zip([v.name for v in self.VARIABLES[inputs]], self._v[inputs]))}; reduce h_int or "
+                    f"check the inputs' magnitude")
+        return False
+
     def _error(self, msg: str) -> None:
         self.log(f"{self.modelName} '{self.instance_name}': {msg}", Fmi2Status.error)
 
