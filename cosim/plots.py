@@ -21,6 +21,15 @@ import numpy as np
 from auvppc.control import PpcParams
 
 
+
+def save(fig, path, dpi: int = 110) -> None:
+    """``fig.savefig`` to a temporary file beside ``path``, renamed into place
+    (:func:`cosim.engine.io.atomic_path`): a reader never sees half a figure."""
+    from .engine.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+
 def _plt():
     import matplotlib
 
@@ -56,7 +65,7 @@ def trajectory_figure(data: np.ndarray, path: Path, title: str = "", plant: str 
     ax.set_title(title or "Trajectory tracking in 3-D space")
     ax.legend(loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -100,7 +109,7 @@ def errors_figure(data: np.ndarray, path: Path, controller_params: Mapping[str, 
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Tracking errors and prescribed performance bounds")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -183,7 +192,7 @@ def actuator_figure(data: np.ndarray, path: Path, limits: Mapping[str, float] | 
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Wrench allocation: demanded vs achieved, commands vs limits")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -219,7 +228,7 @@ def funnels_figure(data: np.ndarray, path: Path, controller: str = "controller",
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Normalized errors against their funnels (|xi| < 1)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -282,7 +291,7 @@ def comparison_errors_figure(runs: Sequence[tuple[str, np.ndarray, Mapping[str, 
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Tracking errors of each controller over PPC's funnels")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)
 
@@ -319,6 +328,6 @@ def comparison_effort_figure(runs: Sequence[tuple[str, np.ndarray, Mapping[str, 
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Control effort")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return Path(path)

@@ -24,7 +24,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..engine.io import write_text
 from ..exits import CHANNELS
+from ..plots import save
 from .spec import EARLY_EXIT_S, OUTCOMES, CampaignSpec, Parameter
 from .targets import base_system
 
@@ -348,7 +350,7 @@ def plot_map(spec: CampaignSpec, rows: list[dict[str, Any]], path: Path) -> Path
     cb.set_label("log10 of the largest peak |xi| over the 6 channels")
     ax.set_title(f"{spec.name}: prescribed performance held (green) or lost (red, \u00d7); "
                  f"black: pass/fail boundary", fontsize=9)
-    fig.savefig(path, dpi=120)
+    save(fig, path, dpi=120)
     plt.close(fig)
     return path
 
@@ -373,7 +375,7 @@ def plot_peaks(rows: list[dict[str, Any]], path: Path) -> Path:
         ax.set_xlabel(f"peak |xi_{ch}|")
     axes[0, 0].set_ylabel("runs")
     axes[1, 0].set_ylabel("runs")
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -393,7 +395,7 @@ def write_reports(spec: CampaignSpec, rows: list[dict[str, Any]], out: Path, wal
     summary.update(out_dir=str(out), base_system={"scenario": str(spec.scenario_path()), "step": system.step,
                                                   "stop_time": system.stop_time, "algorithm": system.algorithm})
     files = [out / "campaign.csv", out / "summary.json", out / "campaign.md"]
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default), encoding="utf-8")
+    write_text(out / "summary.json", json.dumps(summary, indent=2, default=_json_default))
     if any(_finite(r.get("peak_max")) for r in rows):
         try:
             files.append(plot_peaks(rows, out / "peaks.png"))
@@ -405,7 +407,7 @@ def write_reports(spec: CampaignSpec, rows: list[dict[str, Any]], out: Path, wal
             files.append(plot_map(spec, rows, out / "map.png"))
         except Exception as exc:  # a figure must not cost the campaign's tables
             log.warning("map.png not written: %s", exc)
-    (out / "campaign.md").write_text(_markdown(spec, rows, summary, pcols), encoding="utf-8")
+    write_text(out / "campaign.md", _markdown(spec, rows, summary, pcols))
     return files
 
 

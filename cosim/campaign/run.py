@@ -25,6 +25,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ..engine.io import write_text
 from ..exits import CHANNELS, first_exit, is_strict_exit
 from ..pool import Crash, Failure, Pool
 from .spec import MAX_ERROR_CHARS, CampaignSpec, CampaignSpecError, _default_out
@@ -469,7 +470,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
     out.mkdir(parents=True, exist_ok=True)
     columns = columns_of(spec, system)
     stamps = _fmu_snapshot(system, out / "fmus")
-    (out / MANIFEST).write_text(json.dumps(new_manifest, indent=1, default=str), encoding="utf-8")
+    write_text(out / MANIFEST, json.dumps(new_manifest, indent=1, default=str))
     base = system.replace(fmu_dir=out / "fmus")
     store = Store(out, columns, new_manifest)
     rows: dict[int, dict[str, Any]] = store.done() if resume else {}
