@@ -26,6 +26,7 @@ from typing import Any, Mapping, Sequence
 
 from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215
 
+from .runner import _f  # one cell formatter for both tables
 from .swap import CONTROLLERS
 
 __all__ = ["FACTORS", "plant_cases", "row", "run_case", "run_cases", "study", "markdown"]
@@ -187,16 +188,6 @@ def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
     return {"scenario": system.name, "stop_time": system.stop_time, "step": system.step,
             "steady_from": steady_from, "controllers": list(controllers),
             "dropped": dropped, "rows": rows, "wall_time_s": time.perf_counter() - t0, "workers": workers}
-
-
-def _f(v: Any, fmt: str = ".3g") -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float)):
-        return format(v, fmt)
-    return str(v)
 
 
 def markdown(rec: Mapping[str, Any]) -> str:
