@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_sources"))
 
 from cosim.build import BuildError, build_all
-from cosim.paths import fmu_dir  # noqa: E402
+from cosim.build.paths import fmu_dir  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -36,7 +36,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources")]
+sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources"), str(ROOT / "fmu_sources" / "auvppc_models")]
 
 ENGINES = ("ours-gs", "ours-jacobi", "libcosim-ssp", "libcosim-osp", "container")
 RECORD = ["plant.pose.x", "plant.pose.y", "plant.pose.z", "controller.tau.X", "controller.tau.M",

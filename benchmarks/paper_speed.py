@@ -23,12 +23,12 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources")]
+sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources"), str(ROOT / "fmu_sources" / "auvppc_models")]
 
 from cosim.build import ensure_built  # noqa: E402
 from cosim.cli import SCENARIOS  # noqa: E402
 from cosim.engine.master import run  # noqa: E402
-from cosim.monolithic import run_monolithic  # noqa: E402
+from cosim.oracles.monolithic import run_monolithic  # noqa: E402
 from cosim.engine.system import apply_overrides, load_system  # noqa: E402
 
 

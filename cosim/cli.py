@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from . import scenarios
-from . import paths
+from .build import paths
 
 SCENARIOS = scenarios.DIR
 
@@ -104,12 +104,12 @@ def failure_record(exc) -> dict:
 def write_outputs(result, system, out: Path, failure: dict | None = None) -> dict:
     """summary.json, trajectory.png and errors.png for a (possibly partial, possibly empty) result,
     each written atomically."""
-    from .analysis import settling_time, summarize, write_json
+    from .analysis.metrics import settling_time, summarize, write_json
     from .engine.io import atomic_path
-    from .plots import errors_figure, trajectory_figure
+    from .analysis.plots import errors_figure, trajectory_figure
     from auvppc.control import PpcParams
 
-    from .roles import controller_params, roles
+    from .analysis.roles import controller_params, roles
 
     cname, cp = controller_params(system)
     extra = {"scenario": system.name, "algorithm": system.algorithm, "step": system.step,
@@ -138,7 +138,7 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
                               controller=cname, title=f"{system.name}: tracking errors and funnels")
         alloc = system.component(found["allocator"]) if "allocator" in found else None
         if alloc is not None and f"{alloc.name}.cmd.n" in names:  # actuator loop: commands vs limits
-            from .plots import actuator_figure
+            from .analysis.plots import actuator_figure
             with atomic_path(out / "actuators.png") as tmp:
                 actuator_figure(result.data, tmp, limits=alloc.parameters, controller=cname,
                                 allocator=alloc.name, plant=plant,
@@ -253,7 +253,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .project import export
+    from .build.project import export
 
     over = _parse_sets(args.set)
     if args.algorithm:

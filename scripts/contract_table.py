@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT / "fmu_sources")]
+sys.path[:0] = [str(ROOT / "fmu_sources"), str(ROOT / "fmu_sources" / "auvppc_models")]
 
 MODELS = ("AuvPlant", "PpcController", "OceanDisturbance", "ReferenceTrajectory", "Remus100Plant", "WrenchAllocator",
           "LosPidController")

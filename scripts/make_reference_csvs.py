@@ -94,9 +94,9 @@ def allocator_inputs() -> dict[str, list[float]]:
 
 
 def controller_inputs(h: float = 1e-3) -> dict[str, list[float]]:
-    """The paper's closed loop on the core (defaults everywhere; :func:`cosim.monolithic.run_monolithic`),
+    """The paper's closed loop on the core (defaults everywhere; :func:`cosim.oracles.monolithic.run_monolithic`),
     sampled at STEP."""
-    from cosim.monolithic import run_monolithic
+    from cosim.oracles.monolithic import run_monolithic
 
     per = int(round(STEP / h))
     mono = run_monolithic(step=h, stop_time=N * STEP + h, record_every=per)

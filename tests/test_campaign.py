@@ -19,6 +19,8 @@ import numpy as np
 import pytest
 
 from cosim import campaign as C
+from cosim.campaign import cli as campaign_cli
+from cosim.campaign import run as campaign_run
 from cosim.campaign import CampaignSpecError, parse_spec
 
 PAPER_R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
@@ -219,25 +221,25 @@ def _task(system, overrides, stop=0.3, **extra):
 
 
 def test_worker_rows_for_pass_funnel_exit_init_failure_and_invalid(paper_system):
-    row = C._worker(_task(paper_system, {}))
+    row = campaign_run._worker(_task(paper_system, {}))
     assert row["outcome"] == "pass" and row["violations"] == 0 and row["steps"] == 300
     assert 0.9 < row["peak_r"] < 1.0 and row["worst_channel"] == "r"  # the paper's thin yaw-rate margin
     assert row["ss_from"] == pytest.approx(0.225) and row["e_d_min"] <= row["e_d_max"]
     # rho_r(0) = 4 lowers the first yaw torque and the loop leaves the yaw-rate funnel (README)
-    row = C._worker(_task(paper_system, {"controller.rho_r_0": 4.0}))
+    row = campaign_run._worker(_task(paper_system, {"controller.rho_r_0": 4.0}))
     assert row["outcome"] == "funnel-exit" and row["violations"] >= 1
     # read from the controller's funnel.first_exit_* outputs (data, not the log text), exactly
     assert row["first_exit_source"] == "outputs" and "r" in row["first_exit_channels"].split("+")
     assert 0.05 < row["first_exit_t"] < 0.3 and row["peak_r"] >= 1.0
-    strict = C._worker(_task(paper_system, {"controller.rho_r_0": 4.0, "controller.strict": True}))
+    strict = campaign_run._worker(_task(paper_system, {"controller.rho_r_0": 4.0, "controller.strict": True}))
     assert strict["outcome"] == "funnel-exit" and "strict = true" in strict["error"]
     assert strict["first_exit_source"] == "strict" and strict["first_exit_channels"] == "r"
     # the strict stop is the exact communication point, and so is the outputs' first exit
     assert row["first_exit_t"] == pytest.approx(strict["first_exit_t"], abs=1e-12)
     # an inadmissible start: the surge axis points away from the reference (Assumption 1b)
-    bad = C._worker(_task(paper_system, C.run_overrides(paper_system, {"initial.yaw": -90.0})))
+    bad = campaign_run._worker(_task(paper_system, C.run_overrides(paper_system, {"initial.yaw": -90.0})))
     assert bad["outcome"] == "init-failed" and "Assumption 1b" in bad["error"] and bad["steps"] == 0
-    inv = C._worker(_task(paper_system, {"system.step": 0.0007}))
+    inv = campaign_run._worker(_task(paper_system, {"system.step": 0.0007}))
     assert inv["outcome"] == "invalid" and "not start_time + an integer multiple" in inv["error"]
 
 
@@ -277,7 +279,7 @@ def test_a_worker_that_dies_is_a_crashed_row_and_the_campaign_goes_on(paper_syst
     rows = []
     ok = _task(paper_system, {"system.step": 0.0007})  # fast: rejected before any FMU is loaded
     tasks = [dict(ok, run=0), dict(ok, run=1, _test_exit=3), dict(ok, run=2)]
-    C._execute(tasks, 2, rows.append)
+    campaign_run._execute(tasks, 2, rows.append)
     by = {r["run"]: r for r in rows}
     assert sorted(by) == [0, 1, 2]
     assert by[1]["outcome"] == "crashed" and "died 2 time(s)" in by[1]["error"] and "exit code 3" in by[1]["error"]
@@ -288,13 +290,13 @@ def test_cli_arguments_and_spec_errors(tmp_path, capsys):
     ap = argparse.ArgumentParser()
     C.add_arguments(ap)
     args = ap.parse_args(["munk-boundary", "--stop-time", "30", "--workers", "1"])
-    spec = C._spec_from_args(args)
+    spec = campaign_cli._spec_from_args(args)
     assert (spec.name, spec.stop_time, spec.workers, spec.scenario) == ("munk-boundary", 30.0, 1, "paper")
     args = ap.parse_args(["remus100", "--spec", "model-uncertainty", "--runs", "4", "--seed", "9"])
-    spec = C._spec_from_args(args)
+    spec = campaign_cli._spec_from_args(args)
     assert (spec.scenario, spec.runs, spec.seed) == ("remus100", 4, 9)
     with pytest.raises(CampaignSpecError, match="is a grid of 24 points"):
-        C._spec_from_args(ap.parse_args(["--spec", "munk-boundary", "--runs", "3"]))
+        campaign_cli._spec_from_args(ap.parse_args(["--spec", "munk-boundary", "--runs", "3"]))
     bad = tmp_path / "bad.toml"
     bad.write_text('[campaign]\nscenario = "paper"\nsampling = "random"\nruns = 2\n'
                    '[parameters."plant.N_rr"]\nscale = [0.5, 2.0]\n')
@@ -529,7 +531,7 @@ def test_a_killed_parent_leaves_no_orphaned_worker(tmp_path, fmu_dir):
 
 
 def test_pool_priorities_failures_crashes_and_clean_worker_exits():
-    from cosim.pool import Crash, Failure, Pool
+    from cosim.studies.pool import Crash, Failure, Pool
 
     order = []
     with Pool(1) as pool:

@@ -107,7 +107,7 @@ def test_rhs_matches_matrix_formulation():
         q, qdot = x[3:7], xd[3:7]
         assert_allclose(2.0 * quat_quadratic(q, qdot), Rdot, rtol=0, atol=1e-12)
         assert abs(q @ qdot) < 1e-14          # the unit sphere is invariant
-        # the surge axis moves as n' = r o - q t (findings.md sec. 1)
+        # the surge axis moves as n' = r o - q t (docs/facts.md §1)
         R = rot_of_quat(q)
         assert_allclose(Rdot[:, 0], x[12] * R[:, 1] - x[11] * R[:, 2], rtol=0, atol=1e-12)
 

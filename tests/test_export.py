@@ -383,7 +383,7 @@ def test_cli_export(tmp_path, fmu_dir, capsys, monkeypatch):
 
 
 def test_unknown_format_is_refused(paper, tmp_path):
-    from cosim.project import export
+    from cosim.build.project import export
 
     with pytest.raises(ValueError, match=re.escape("use one of ssp, osp, container")):
         export(paper, "fmi3", tmp_path)

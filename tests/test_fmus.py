@@ -105,7 +105,7 @@ CONTRACT: dict[str, dict[str, tuple[str, str, str | None]]] = {
     },
 }
 
-#: The paper's initial configuration (Sec. V) with the proper R(0) of findings.md sec. 1.
+#: The paper's initial configuration (Sec. V) with the proper R(0) of docs/facts.md §1.
 PAPER_START = controller_inputs()
 
 
@@ -249,7 +249,7 @@ def test_controller_alone_in_simulate_fmu_samples_and_holds_the_law(models):
 # =========================================================================== wired as in the paper
 
 def test_four_fmus_wired_as_in_the_paper_run_out_of_the_box(models):
-    """Defaults only.  Gauss-Seidel at h = 1 ms for 2 s (findings.md sec. 2):
+    """Defaults only.  Gauss-Seidel at h = 1 ms for 2 s (docs/facts.md §2):
     sources, then controller (reads plant and reference at t_k), then plant.
     Compared with the same loop written on the pure core, and the funnels hold."""
     h, n = 0.001, 2000
@@ -292,7 +292,7 @@ def test_four_fmus_wired_as_in_the_paper_run_out_of_the_box(models):
 
     # the same loop on the core (same order, same zero-order hold): the monolithic oracle,
     # whose row k is the state at t_k, before the step that pos[k] ends
-    from cosim.monolithic import run_monolithic
+    from cosim.oracles.monolithic import run_monolithic
 
     mono = run_monolithic(step=h, stop_time=n * h, record_every=1).data
     core = np.column_stack([mono[c][1:] for c in ("x", "y", "z", "u")])

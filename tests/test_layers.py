@@ -41,3 +41,30 @@ def test_engine_imports_nothing_of_the_project(path):
            if (mod.startswith("cosim") and not (mod == "cosim.engine" or mod.startswith("cosim.engine.")))
            or mod.split(".")[0] in PROJECT]
     assert not bad, f"{path}: imports project modules {bad}; the engine must stay generic"
+
+
+def _tracked_files() -> list[Path]:
+    import subprocess
+
+    root = ENGINE.parent.parent
+    try:
+        out = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    return [root / p for p in out.decode().split("\0") if p]
+
+
+def test_the_repository_stands_alone():
+    """No tracked file points at notes kept outside the repository (facts live in docs/facts.md)."""
+    needle = "../" + "shared"          # spelled in two parts so that this file does not match itself
+    notes = ("findings" + ".md", "style" + ".md")
+    bad = []
+    for path in _tracked_files():
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (UnicodeDecodeError, OSError):
+            continue
+        for i, line in enumerate(text.splitlines(), 1):
+            if needle in line or any(n in line for n in notes):
+                bad.append(f"{path.name}:{i}")
+    assert not bad, f"files that point outside the repository: {bad[:20]}"

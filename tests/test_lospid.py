@@ -2,7 +2,7 @@
 anti-windup, state, bad input, a closed loop on the paper's helix, the slave
 class without a build and the built FMU through fmpy.
 
-The closed loop here mirrors ``cosim.monolithic`` (Gauss-Seidel order: the
+The closed loop here mirrors ``cosim.oracles.monolithic`` (Gauss-Seidel order: the
 law at t_k on the state and p_d at t_k, held over [t_k, t_k + h], h = 1 ms;
 the sources evaluated where their FMUs evaluate them) with the law swapped.
 
@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 _ROOT = Path(__file__).resolve().parent.parent
-for _p in (_ROOT / "fmu_sources", _ROOT):
+for _p in (_ROOT / "fmu_sources", _ROOT / "fmu_sources" / "auvppc_models", _ROOT):
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
 
@@ -47,7 +47,7 @@ COLUMNS = ("time", "x", "y", "z", "u", "v", "w", "p", "q", "r", "X", "M", "N") +
 def closed_loop(params: LosPidParams = LosPidParams(), vehicle: VehicleParams = VehicleParams(),
                 stop_time: float = 60.0, step: float = H, record_every: int = 10,
                 disturbance_params: disturbance.DisturbanceParams = disturbance.DisturbanceParams()):
-    """The paper scenario with the baseline, Gauss-Seidel, as ``cosim.monolithic``.
+    """The paper scenario with the baseline, Gauss-Seidel, as ``cosim.oracles.monolithic``.
 
     Returns a structured array with :data:`COLUMNS` every ``record_every``
     steps (the row at t_k holds the state at t_k and the law evaluated on it),
@@ -380,7 +380,7 @@ def test_tracks_a_perturbed_slender_plant_with_the_same_gains():
 def _slave(name="los", **params):
     from LosPidController import LosPidController
 
-    s = LosPidController(instance_name=name, resources=str(_ROOT / "fmu_sources"))
+    s = LosPidController(instance_name=name, resources=str(_ROOT / "fmu_sources" / "auvppc_models"))
     s.setup_experiment(0.0, 10.0)
     s.enter_initialization_mode()
     vr = {v.name: i for i, v in enumerate(s.VARIABLES)}
@@ -517,7 +517,7 @@ def _get_all(s, vr, names):
 # =========================================================================== the study (not a test)
 
 def _ppc_run(veh: VehicleParams, stop: float):
-    from cosim.monolithic import run_monolithic
+    from cosim.oracles.monolithic import run_monolithic
 
     pp = {n: getattr(veh, n) for n in MASS_NAMES + DAMPING_NAMES}
     return run_monolithic(plant_params=pp, stop_time=stop, record_every=10)

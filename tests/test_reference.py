@@ -1,4 +1,4 @@
-"""Tests of the continuous-time reference ``cosim.reference``.
+"""Tests of the continuous-time reference ``cosim.oracles.reference``.
 
 Oracles: analytic solutions of the plant (surge step, pure roll), the
 pure-Python core ``auvppc`` (waves, control law, plant, trajectory) as an
@@ -19,7 +19,7 @@ from scipy.integrate import solve_ivp
 
 REPO = Path(__file__).resolve().parents[1]
 try:
-    import cosim.reference  # noqa: F401
+    import cosim.oracles.reference  # noqa: F401
 except ImportError:
     sys.path.insert(0, str(REPO))
 try:
@@ -37,7 +37,7 @@ from auvppc.trajectory import Trajectory, TrajectoryParams  # noqa: E402
 from auvppc.vehicle import VehicleParams  # noqa: E402
 
 from cosim import reference as ref  # noqa: E402
-from cosim.reference import (  # noqa: E402
+from cosim.oracles.reference import (  # noqa: E402
     CHANNELS,
     CONTROLLER_DEFAULTS,
     DISTURBANCE_DEFAULTS,
@@ -427,7 +427,7 @@ def test_invalid_values_raise(group, over, match):
 
 
 def test_reference_has_no_core_imports():
-    """An independent oracle: cosim/reference.py imports nothing of the core."""
+    """An independent oracle: cosim/oracles/reference.py imports nothing of the core."""
     import ast
     tree = ast.parse(Path(ref.__file__).read_text())
     names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]

@@ -13,7 +13,7 @@ import pytest
 from cosim.cli import SCENARIOS, main as cli_main
 from cosim.engine.errors import CosimError
 from cosim.engine.master import run
-from cosim.monolithic import run_monolithic
+from cosim.oracles.monolithic import run_monolithic
 from cosim.engine.system import apply_overrides, load_system
 
 CHANNELS = ("d", "o", "t", "u", "q", "r")
@@ -128,7 +128,7 @@ def test_remus100_scenario_holds_the_funnel(fmu_dir, tmp_path):
 
 def test_strict_controller_pushed_out_of_its_funnel_fails_with_partial_results(fmu_dir, tmp_path):
     """A larger rho_r(0) lowers the initial yaw torque and the loop leaves the
-    yaw-rate funnel within the first second (findings.md section 2); with
+    yaw-rate funnel within the first second (docs/facts.md §2); with
     strict = true that ends the run with CosimError, and the rows recorded so
     far are written."""
     system = load_system(SCENARIOS / "paper.toml", fmu_dir=fmu_dir)
@@ -206,7 +206,7 @@ def test_cli_campaign_is_wired(capsys):
 
 def test_a_funnel_exit_is_reported_as_data_by_the_fmu_and_the_monolithic_loop(fmu_dir):
     """A larger rho_r(0) lowers the initial yaw torque and the loop leaves the
-    yaw-rate funnel early (findings.md section 2): the controller's
+    yaw-rate funnel early (docs/facts.md §2): the controller's
     ``funnel.first_exit_*`` outputs and the monolithic loop's FunnelMonitor
     give the same time and channel, and the same episode count."""
     system = load_system(SCENARIOS / "paper.toml", {"controller.rho_r_0": 6.0, "system.stop_time": 2.0},

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-_SOURCES = Path(__file__).resolve().parent.parent / "fmu_sources"   # the slave scripts, as the FMUs bundle them
+_SOURCES = Path(__file__).resolve().parent.parent / "fmu_sources" / "auvppc_models"   # the slave scripts, as the FMUs bundle them
 if str(_SOURCES) not in sys.path:
     sys.path.insert(0, str(_SOURCES))
 

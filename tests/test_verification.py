@@ -1,6 +1,6 @@
 """Verification: the co-simulation against the continuous-time reference.
 
-Oracle: :mod:`cosim.reference`, a separate numpy/scipy writing of the
+Oracle: :mod:`cosim.oracles.reference`, a separate numpy/scipy writing of the
 closed loop (DOP853, rtol = atol = 1e-10, controller evaluated
 continuously).  The co-simulation samples the controller and holds its
 sources over each step, so its error is O(h) (docs/verification.md).  The
@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from cosim.engine.master import run
-from cosim.reference import ReferenceConfig, simulate
+from cosim.oracles.reference import ReferenceConfig, simulate
 from cosim.engine.system import load_system
 from cosim.verify import (GRID, RunSpec, StepLimitSearch, execute, observed_order, pairwise_orders,
                           reference_parameters, scenario_file)

@@ -54,7 +54,7 @@ def _env(work: Path) -> dict:
 
 def test_the_wheel_holds_the_fmu_sources_and_imports_from_site_packages(installed):
     py, work = installed
-    out = subprocess.run([str(py), "-c", "import cosim, auvppc_models, auvppc, auvppc_fmi, cosim.paths as p; "
+    out = subprocess.run([str(py), "-c", "import cosim, auvppc_models, auvppc, auvppc_fmi, cosim.build.paths as p; "
                           "print(cosim.__file__); print(auvppc_models.__file__); print(p.checkout_root())"],
                          check=True, capture_output=True, text=True, cwd=work, env=_env(work)).stdout.split()
     assert all("site-packages" in x for x in out[:2]) and out[2] == "None"

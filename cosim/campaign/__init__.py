@@ -4,7 +4,7 @@ A campaign stresses the paper's claim (every normalized error stays inside
 its funnel, eqs. (17)-(18)) well beyond the paper's single run: each run is
 the base scenario with some parameters drawn from distributions (or taken
 from a grid), co-simulated with :func:`cosim.engine.master.run` on the shared process pool
-(:mod:`cosim.pool`) or a Dask cluster, and reduced to one row of figures of
+(:mod:`cosim.studies.pool`) or a Dask cluster, and reduced to one row of figures of
 merit.  Modules: :mod:`.spec` (format, checks, built-in specs), :mod:`.targets`
 (names, overrides, sampling, plausibility), :mod:`.run` (one run, the
 campaign, resume, replay), :mod:`.store` (Parquet parts, CSV, manifest),
@@ -108,7 +108,7 @@ grid the map), ``peaks.png`` and, for a 2-D grid, ``map.png``.
 Figures per row: peak |xi| per channel (the controller's ``xi_peak.*``, over
 every communication point, before saturation, so a diverged run shows
 values far above 1), violations, the first funnel exit (from recorded
-data, :mod:`cosim.exits`; never from log text), the e_d range over the steady window
+data, :mod:`cosim.analysis.exits`; never from log text), the e_d range over the steady window
 (from the time the d, o, t funnels are within 1 % of rho_inf if the run
 reaches it, else the last quarter of the run: ``ss_from`` says which), max
 |p|, |u|, |v|, |w| (on the recorded samples), the per-run wall time and the
@@ -116,10 +116,10 @@ error text of a failure.
 """
 from __future__ import annotations
 
-from .cli import _spec_from_args, add_arguments, main
+from .cli import add_arguments, main
 from .report import plot_map, plot_peaks, read_rows, rebuild_reports, wilson, write_reports
-from .run import (METRIC_COLUMNS, TIMING_COLUMNS, CampaignInterrupted, CampaignResult, ReplayResult, _execute,
-                  _metrics, _worker, columns_of, replay, run_campaign)
+from .run import (METRIC_COLUMNS, TIMING_COLUMNS, CampaignInterrupted, CampaignResult, ReplayResult, columns_of,
+                  replay, run_campaign)
 from .spec import (BUILTIN_SPECS, CHANNELS, KINDS, OUTCOMES, SAMPLINGS, VIRTUAL, CampaignSpec, CampaignSpecError,
                    Parameter, load_spec, parse_spec)
 from .store import CampaignStateError, read_parquet_rows

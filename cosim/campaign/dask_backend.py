@@ -15,7 +15,7 @@ records the parent's).  Start a cluster on other machines with::
     dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1   # on each worker machine
 
 ``--nthreads 1``: pythonfmu FMUs share one interpreter per process, so a
-worker process runs one run at a time (findings.md section 4).
+worker process runs one run at a time (docs/facts.md §4).
 """
 
 from __future__ import annotations

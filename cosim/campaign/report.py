@@ -25,8 +25,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..engine.io import write_text
-from ..exits import CHANNELS
-from ..plots import save
+from ..analysis.exits import CHANNELS
+from ..analysis.plots import save
 from .spec import EARLY_EXIT_S, OUTCOMES, CampaignSpec, Parameter
 from .targets import base_system
 

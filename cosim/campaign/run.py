@@ -3,7 +3,7 @@
 
 Run i is the base system with the overrides of its draw (:func:`.targets.sample`);
 it is co-simulated by :func:`cosim.engine.master.run` in a worker of the shared
-pool (:mod:`cosim.pool`) or on a Dask cluster (:mod:`.dask_backend`), and reduced
+pool (:mod:`cosim.studies.pool`) or on a Dask cluster (:mod:`.dask_backend`), and reduced
 to one row (:func:`_metrics`).  Rows stream into :class:`.store.Store` as they
 finish, in whatever order.
 """
@@ -26,8 +26,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..engine.io import write_text
-from ..exits import CHANNELS, first_exit, is_strict_exit
-from ..pool import Crash, Failure, Pool
+from ..analysis.exits import CHANNELS, first_exit, is_strict_exit
+from ..studies.pool import Crash, Failure, Pool
 from .spec import MAX_ERROR_CHARS, CampaignSpec, CampaignSpecError, _default_out
 from .store import MANIFEST, CampaignStateError, ColumnSpec, Store, manifest_differences, versions
 from .targets import _param, _roles, _variables, base_system, check_spec, plausibility, run_overrides, sample
@@ -118,7 +118,7 @@ def _metrics(data: np.ndarray, ctrl: str, plant: str, step: float, steady_from: 
         if steady_from is None:
             from auvppc.control import PpcParams
 
-            from ..analysis import settling_time
+            from ..analysis.metrics import settling_time
 
             cp = {k: v for k, v in controller_params.items() if k != "strict"}
             t_settle = settling_time(PpcParams(**cp))

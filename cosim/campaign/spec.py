@@ -20,12 +20,12 @@ import tomllib
 import numpy as np
 
 from .. import scenarios
-from ..exits import CHANNELS  # noqa: F401  (re-exported)
+from ..analysis.exits import CHANNELS  # noqa: F401  (re-exported)
 
 
 
 def _default_out() -> Path:
-    from ..paths import home
+    from ..build.paths import home
 
     return home() / "campaigns"
 
@@ -404,143 +404,16 @@ def parse_spec(doc: str | Mapping[str, Any], source: str = "<spec>", base_dir: P
 
 # --------------------------------------------------------------------------- built-in specs
 
-_MASSES = ("m_u", "m_v", "m_w", "m_p", "m_q", "m_r")
-_DAMPINGS = ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")
+#: Where the built-in campaign specs live: ``<name>.toml`` package data.
+SPEC_DIR = Path(__file__).resolve().parent / "specs"
 
 
-def _model_uncertainty_toml() -> str:
-    head = '''# Model uncertainty: the paper scenario with each of the 12 masses and dampings
-# scaled independently by a log-uniform factor in [0.5, 2] (as likely halved as
-# doubled, median 1) and a random disturbance draw (wave amplitudes, frequencies,
-# phases).  The controller is model-free: it knows none of these numbers.
-[campaign]
-name = "model-uncertainty"
-description = "paper scenario, 12 masses/dampings x U_log[0.5, 2], random wave seed, 60 s"
-scenario = "paper"
-sampling = "lhs"
-runs = 48
-seed = 2024
-stop_time = 60.0
-workers = 2
-report = ["munk"]
-'''
-    body = "".join(f'\n[parameters."plant.{n}"]\nscale = [0.5, 2.0]\nlog = true\n' for n in _MASSES + _DAMPINGS)
-    return head + body + '\n[parameters."disturbance.seed"]\nintegers = [1, 1000000]\n'
+def _builtin_specs() -> dict[str, str]:
+    return {p.stem: p.read_text(encoding="utf-8") for p in sorted(SPEC_DIR.glob("*.toml"))}
 
-
-_MUNK_BOUNDARY_TOML = '''# Munk-coupling boundary: a grid over m_u/m_v (via a factor on m_u; m_v = m_w =
-# 265 kg fixed, so m_u/m_w moves with it) x one factor on all six linear
-# dampings, flown on a slanted dive that starts on the line with the surge axis
-# along it.  The paper's helix starts on a knife edge (|xi_r| = 0.998 in the
-# first second at nominal), so there any perturbation fails in the initial
-# transient and the map would show that, not the Munk coupling.  The dive's
-# nominal peaks are |xi_r| = 0.04, |xi_o| = 0.005, and the largest is
-# |xi_u| = 0.63: what leaves the funnel here is the loop, not the start.
-#
-#   reference: straight line from the origin along a = (0, 0.8, 0.6) (+z:
-#              down in SNAME's NED convention), 1.5 m/s
-#   start:     p(0) = -20 a = (0, -16, -12), at rest, surge axis n = a
-#              (yaw 90 deg, pitch -36.87 deg), so e_d(0) = 20 m, at the
-#              centre of the e_d funnel (rho_d(0) + rho_low)/2, e_o = e_t = 0
-#   current, waves, gains, funnels, step: the paper scenario's
-[campaign]
-name = "munk-boundary"
-description = "slanted dive; grid m_u factor (m_u/m_v 0.49..1.70) x damping factor (0.5..2), 60 s"
-scenario = "paper"
-sampling = "grid"
-seed = 1
-stop_time = 60.0
-workers = 2
-report = ["munk"]
-
-[set]
-"reference.shape" = 1
-"reference.center_x" = 0.0
-"reference.center_y" = 0.0
-"reference.center_z" = 0.0
-"reference.axis_x" = 0.0
-"reference.axis_y" = 0.8
-"reference.axis_z" = 0.6
-"reference.axial_speed" = 1.5
-"plant.x0" = 0.0
-"plant.y0" = -16.0
-"plant.z0" = -12.0
-"initial.yaw" = 90.0
-"initial.pitch" = -36.86989764584402
-"initial.roll" = 0.0
-
-[parameters."plant.m_u"]
-scale = [0.6, 2.1]
-points = 6
-
-[parameters.damping]
-targets = ["plant.X_u", "plant.Y_v", "plant.Z_w", "plant.K_p", "plant.M_q", "plant.N_r"]
-scale = [0.5, 2.0]
-log = true
-points = 4
-'''
-
-
-
-_DIVE_SET = _MUNK_BOUNDARY_TOML[_MUNK_BOUNDARY_TOML.index("[set]"):_MUNK_BOUNDARY_TOML.index("[parameters")]
-
-
-def _robustness_toml() -> str:
-    head = '''# Robustness of the model-free claim, on physically plausible hulls only.
-# Base: the slanted dive of munk-boundary (initial margin in every channel).
-# Draws (independent, per run from (seed, run index) alone):
-#   - the 12 masses and dampings, each x U_log[0.5, 2]; a draw that is not
-#     slender (m_v >= m_u and m_w >= m_u, as real torpedo AUVs are) is redrawn,
-#     and the redraws are counted and reported;
-#   - a current of 0 to 2.5 m/s from any horizontal direction;
-#   - new waves (disturbance seed);
-#   - the initial position, each axis offset in +-5.7735 m (|dp(0)| <= 10 m);
-#   - the initial yaw, within +-30 deg of the reference direction (yaw 90).
-# A draw that violates Assumption 1 or Sec. IV-A at t = 0 is redrawn and counted.
-[campaign]
-name = "robustness"
-description = "slender hulls only: 12 masses/dampings x U_log[0.5, 2], current 0-2.5 m/s any direction, new waves, start within 10 m and +-30 deg, 60 s"
-scenario = "paper"
-sampling = "random"
-runs = 1000
-seed = 2026
-stop_time = 60.0
-workers = 2
-require = ["slender", "admissible"]
-max_redraws = 1000
-
-'''
-    body = "".join(f'\n[parameters."plant.{n}"]\nscale = [0.5, 2.0]\nlog = true\n' for n in _MASSES + _DAMPINGS)
-    body += '''
-[parameters."current.speed"]
-uniform = [0.0, 2.5]
-
-[parameters."current.direction"]
-uniform = [-180.0, 180.0]
-
-[parameters."disturbance.seed"]
-integers = [1, 1000000]
-
-[parameters."plant.x0"]
-offset = [-5.7735, 5.7735]
-
-[parameters."plant.y0"]
-offset = [-5.7735, 5.7735]
-
-[parameters."plant.z0"]
-offset = [-5.7735, 5.7735]
-
-[parameters."initial.yaw"]
-offset = [-30.0, 30.0]
-'''
-    return head + _DIVE_SET + body
 
 #: Built-in campaign specs, by name (TOML text in the documented format).
-BUILTIN_SPECS: dict[str, str] = {
-    "model-uncertainty": _model_uncertainty_toml(),
-    "munk-boundary": _MUNK_BOUNDARY_TOML,
-    "robustness": _robustness_toml(),
-}
+BUILTIN_SPECS: dict[str, str] = _builtin_specs()
 
 
 def load_spec(spec: str | Path) -> CampaignSpec:

@@ -27,7 +27,7 @@ import numpy as np
 from auvppc import so3
 
 from .. import scenarios
-from ..roles import by_model
+from ..analysis.roles import by_model
 from .spec import VIRTUAL, SYSTEM_TARGETS, CampaignSpec, CampaignSpecError, Parameter, _is_number, _suggest
 
 __all__ = ["rotation_zyx", "zyx_angles", "base_system", "check_spec", "run_overrides", "sample",
@@ -59,7 +59,7 @@ def zyx_angles(R: Sequence[float]) -> tuple[float, float, float]:
 
 
 def _roles(system) -> dict[str, str]:
-    """Component names by model (:func:`cosim.roles.by_model`)."""
+    """Component names by model (:func:`cosim.analysis.roles.by_model`)."""
     return by_model(system)
 
 
@@ -154,7 +154,7 @@ def base_system(spec: CampaignSpec, fmu_dir: str | Path | None = None):
     """
     from ..engine.errors import SystemDescriptionError
     from ..engine.system import apply_overrides, load_system
-    from ..paths import fmu_dir as default_fmu_dir
+    from ..build.paths import fmu_dir as default_fmu_dir
 
     path = spec.scenario_path()
     if not path.exists():

@@ -46,11 +46,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the comparison; 0 if every controller's run completed, 1 otherwise (the files are written)."""
-    from ..analysis import write_json
+    from ..analysis.metrics import write_json
     from ..build import ensure_built
     from ..cli import UsageError, load, scenario_path
     from ..engine.io import DirectoryLock, check_writable, write_text
-    from ..paths import home
+    from ..build.paths import home
     from .runner import COMPARISON_FILES, compare
 
     try:

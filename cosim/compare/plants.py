@@ -5,7 +5,7 @@ X_u..N_r of the scenario's ``AuvPlant`` scaled by 0.5 and by 2, one at a
 time, and all masses and all dampings together (the four corners
 {0.5, 2} x {0.5, 2}); only the slender class is kept (m_v >= m_u and
 m_w >= m_u after scaling: beyond it the Munk coupling destabilizes the
-plant itself, findings.md section 3).  Each case runs with every
+plant itself, docs/facts.md §3).  Each case runs with every
 controller, untouched: PPC with the scenario's parameters, LOS-PID with
 its nominal tuning.  Nothing is tuned per plant.
 
@@ -159,7 +159,7 @@ def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
         ``wall_time_s``.
     """
     from .. import scenarios
-    from ..paths import fmu_dir
+    from ..build.paths import fmu_dir
     from .runner import ppc_params, steady_window
     from .swap import roles_of
 

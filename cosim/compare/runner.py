@@ -71,14 +71,14 @@ def steady_window(params: PpcParams, stop_time: float) -> float:
     """Start of the steady-state window [s]: when rho_d, rho_o, rho_t are within 1 % of rho_inf
     (:func:`cosim.analysis.settling_time`, the README's window); if the run ends before that,
     its last fifth (say so where it is used)."""
-    from ..analysis import settling_time
+    from ..analysis.metrics import settling_time
 
     ts = settling_time(params)
     return ts if ts < stop_time else 0.8 * stop_time
 
 
 def _steady_note(params: PpcParams, stop_time: float) -> str:
-    from ..analysis import settling_time
+    from ..analysis.metrics import settling_time
 
     ts = settling_time(params)
     if ts < stop_time:
@@ -211,7 +211,7 @@ def markdown(rec: Mapping[str, Any]) -> str:
 
 def _figures(runs: Sequence[ControllerRun], params: PpcParams, steady_from: float, out: Path, title: str) -> None:
     from ..engine.io import atomic_path
-    from ..plots import comparison_effort_figure, comparison_errors_figure
+    from ..analysis.plots import comparison_effort_figure, comparison_errors_figure
 
     curves, efforts = [], []
     for r in runs:
@@ -258,7 +258,7 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
     runs = [run_controller(system, k, None if out is None else Path(out) / k) for k in controllers]
     rec = comparison_record(system, runs, params, source, steady_from, out=None if out is None else Path(out))
     if out is not None:
-        from ..analysis import write_json
+        from ..analysis.metrics import write_json
         from ..engine.io import write_text
 
         out = Path(out)

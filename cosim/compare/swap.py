@@ -55,7 +55,7 @@ def controller_component(system: System) -> Component:
 
 def roles_of(system: System) -> Roles:
     """Who is the controller, the plant, the reference and the allocator, by model."""
-    from ..roles import roles
+    from ..analysis.roles import roles
 
     found = roles(system)
     return Roles(controller=controller_component(system).name, plant=found.get("plant", "plant"),

@@ -42,11 +42,11 @@ def load(name, overrides=None, *, fmu_dir=None):
     """Load a built-in scenario or a scenario file as a :class:`cosim.engine.system.System`.
 
     Bare model names (``fmu = "AuvPlant"``) resolve in ``fmu_dir``, by default
-    the project's FMU directory (:func:`cosim.paths.fmu_dir`), unless the file
+    the project's FMU directory (:func:`cosim.build.paths.fmu_dir`), unless the file
     sets ``[system] fmu_dir`` itself.
     """
     from ..engine.system import load_system
-    from ..paths import fmu_dir as default_fmu_dir
+    from ..build.paths import fmu_dir as default_fmu_dir
 
     path = scenario_path(name)
     if fmu_dir is None:

@@ -275,7 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from cosim import paths
     from cosim.build import ensure_built
-    from cosim.plots import actuator_figure, errors_figure, funnels_figure, trajectory_figure
+    from cosim.analysis.plots import actuator_figure, errors_figure, funnels_figure, trajectory_figure
 
     fmu_dir = str(ensure_built())
     out = Path(args.out) if args.out else paths.home() / "studies" / "remus-fins"

@@ -2,7 +2,7 @@
 
 ``python -m cosim verify [SCENARIO] [--stop-time T] [--out DIR] [--quick]``
 runs three studies and writes CSV and Markdown tables and figures to ``DIR``
-(default ``artifacts/verification``).  The oracle is :mod:`cosim.reference`,
+(default ``artifacts/verification``).  The oracle is :mod:`cosim.oracles.reference`,
 a separate numpy/scipy writing of the closed loop (DOP853, rtol = atol =
 1e-10) that evaluates the controller continuously.
 
@@ -36,7 +36,7 @@ a separate numpy/scipy writing of the closed loop (DOP853, rtol = atol =
    outputs recorded at every communication point).
 
 3. Paper figures.  e_d, e_o and e_t of the 1 ms co-simulations with the
-   reference overlaid (:func:`cosim.plots.errors_figure`) and their
+   reference overlaid (:func:`cosim.analysis.plots.errors_figure`) and their
    difference on a log scale.
 
 Timing of the outputs.  The controller's ``err.*`` outputs recorded at t_k
@@ -46,9 +46,9 @@ simulation error).  The studies therefore compute e_d, e_o, e_t from the
 recorded pose and desired position at t_k, eqs. (11)-(14).
 
 The runs are independent, so they go to :data:`WORKERS` worker processes of
-the shared pool (:mod:`cosim.pool`: priorities, and a worker crash becomes a
+the shared pool (:mod:`cosim.studies.pool`: priorities, and a worker crash becomes a
 failed run of that task, not the end of the study); each worker extracts
-the FMUs once.  A funnel exit is read from recorded data (:mod:`cosim.exits`),
+the FMUs once.  A funnel exit is read from recorded data (:mod:`cosim.analysis.exits`),
 never from the controller's log text.
 
 Modules: :mod:`.runs` (configuration, one run, the reference, comparisons,
@@ -93,7 +93,7 @@ def main(args) -> int:
     import sys
 
     from ..build import ensure_built
-    from ..paths import home
+    from ..build.paths import home
 
     scenario = getattr(args, "scenario", None) or "paper"
     stop = getattr(args, "stop_time", None)

@@ -61,7 +61,7 @@ _TABLES = {
         ("margin_at_limit", "margin at limit", "f4"), ("late_margin_at_limit", "steady margin at limit", "f4"),
         ("binding_channel", "binding channel", "s"), ("reference_margin", "continuous margin", "f4"),
         ("linear_limit_ms", "linear model [ms]", "f2"),
-        ("findings_md", "findings.md prototype", "s"), ("agrees_with_findings", "agrees", "s"),
+        ("prototype", "prototype (docs/facts.md §2)", "s"), ("agrees_with_prototype", "agrees", "s"),
         ("monotone", "monotone", "s")]),
     "margins": ("Funnel margin 1 - peak abs xi against h (every step-limit probe)", [
         ("scenario", "scenario", "s"), ("algorithm", "algorithm", "s"), ("h_ms", "h [ms]", "g"),
@@ -134,7 +134,7 @@ def write_tables(out: Path, res: StudyResult) -> list[Path]:
 
 def _versions() -> dict[str, str]:
     try:
-        from ..analysis import versions
+        from ..analysis.metrics import versions
         return versions()
     except Exception:  # pragma: no cover - informational only
         return {"python": platform.python_version()}
@@ -170,12 +170,12 @@ def _verdict_lines(res: StudyResult) -> list[str]:
                         "; the RK4 part is at the rounding level, so no order in h_int can be measured."
                         if d.get("rk4_at_rounding_level") else "."))
     for r in res.step_limits:
-        agree = {True: "agrees with", False: "disagrees with", None: "not compared with"}[r["agrees_with_findings"]]
+        agree = {True: "agrees with", False: "disagrees with", None: "not compared with"}[r["agrees_with_prototype"]]
         lim = r["limit_note"] or f"{r['h_limit_ms']:g} ms"
         lines.append(f"- Step limit {r['scenario']} / {r['algorithm']} over T = {r['T_s']:g} s: {lim} "
                      f"(first failing {_fmt(r['first_failing_ms'], 'g')} ms: {r['failure'] or '-'}; margin at "
                      f"the limit {_fmt(r['margin_at_limit'], 'f4')}; linearized distance/surge loop: "
-                     f"{_fmt(r['linear_limit_ms'], 'f2')} ms); {agree} findings.md ({r['findings_md'] or '-'}).")
+                     f"{_fmt(r['linear_limit_ms'], 'f2')} ms); {agree} the prototype of docs/facts.md §2 ({r['prototype'] or '-'}).")
     for f in v.get("flagged_runs", []):
         lines.append(f"- Flagged, not compared: {f}.")
     return lines + [""]
@@ -391,8 +391,8 @@ def _paper_figures(f: FigureInputs) -> list[Path]:
     # paper figures at figure_step
     from auvppc.control import PpcParams
 
-    from ..analysis import settling_time
-    from ..plots import errors_figure
+    from ..analysis.metrics import settling_time
+    from ..analysis.plots import errors_figure
 
     system, roles = _load(config.scenario, None)
     cp = dict(system.component(roles["controller"]).parameters)

@@ -15,8 +15,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .. import scenarios
-from ..exits import first_exit, is_strict_exit
-from ..roles import roles as _find_roles
+from ..analysis.exits import first_exit, is_strict_exit
+from ..analysis.roles import roles as _find_roles
 
 log = logging.getLogger("cosim.verify")
 
@@ -37,9 +37,9 @@ H_INT_MAX = 1e-3
 RECORD_INTERVAL = 0.01
 #: Worker processes (the machine has 2 cores).
 WORKERS = 2
-#: What findings.md section 2 reports for the prototype: (holds at, fails at), s.
+#: What docs/facts.md §2 reports for the prototype: (holds at, fails at), s.
 FINDINGS_LIMITS = {"gauss-seidel": (4e-3, 5e-3), "jacobi": (1e-3, 2e-3)}
-#: Horizon [s] of the prototype runs of findings.md section 2 (the paper's 200 s);
+#: Horizon [s] of the prototype runs of docs/facts.md §2 (the paper's 200 s);
 #: step limits over shorter runs are not compared with it.
 FINDINGS_HORIZON = 200.0
 #: Below this [m], a position difference is at the rounding level of
@@ -172,13 +172,13 @@ def scenario_label(name: str) -> str:
 
 
 def _roles(system) -> dict[str, str]:
-    """``{"plant": component name, "controller": ..., ...}`` (:func:`cosim.roles.roles`)."""
+    """``{"plant": component name, "controller": ..., ...}`` (:func:`cosim.analysis.roles.roles`)."""
     return _find_roles(system, required=tuple(_ROLES.values()))
 
 
 def _load(scenario: str, fmu_dir: str | None, overrides: Callable[[dict[str, str]], dict] | None = None):
     from ..engine.system import load_system
-    from ..paths import fmu_dir as default_fmu_dir
+    from ..build.paths import fmu_dir as default_fmu_dir
 
     if fmu_dir is None:
         fmu_dir = default_fmu_dir()
@@ -261,7 +261,7 @@ class RunSpec:
 
     def cost(self) -> float:
         """Rough wall time [s] on the reference machine: 35 us per step plus
-        12 us per extra RK4 substep (findings.md section 5, measured here)."""
+        12 us per extra RK4 substep (docs/facts.md §5, measured here)."""
         sub = max(1, math.ceil(self.step / self.h_int * (1 - _RTOL)))
         return self.n_steps * (35e-6 + 12e-6 * (sub - 1))
 
@@ -296,7 +296,7 @@ class RunOutcome:
     exit_channel, exit_xi
         Of a strict failure: the channel nearest its bound and its |xi| at the
         last recorded communication point before the exit (the discarded
-        step's xi is not recorded; read from data, :mod:`cosim.exits`).
+        step's xi is not recorded; read from data, :mod:`cosim.analysis.exits`).
     error
         Message of a failure that is not a funnel exit, else None.
     data
@@ -499,7 +499,7 @@ def reference_parameters(system) -> dict[str, dict[str, Any]]:
 def reference_data(scenario: str, t_end: float, grid_dt: float | None = RECORD_INTERVAL) -> ReferenceData:
     """Integrate the reference of ``scenario`` over [0, t_end] and sample it
     every ``grid_dt`` (None: peaks only).  Never raises for a funnel exit."""
-    from ..reference import ReferenceConfig, simulate
+    from ..oracles.reference import ReferenceConfig, simulate
 
     t0 = time.perf_counter()
     empty = np.zeros(0)

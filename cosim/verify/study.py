@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..pool import Crash, Failure, Pool
+from ..studies.pool import Crash, Failure, Pool
 from .runs import (FINDINGS_HORIZON, FINDINGS_LIMITS, GRID, H_INT_MAX, RECORD_INTERVAL, ROUNDING_LEVEL, _CHANNELS,
                    _RTOL, ReferenceData, RunOutcome, RunSpec, StepLimitSearch, StudyConfig, _load, _worker_init,
                    compare_to_reference, execute, linear_step_limit, observed_order, pairwise_orders,
@@ -28,7 +28,7 @@ log = logging.getLogger("cosim.verify")
 
 
 class _Scheduler:
-    """At most ``workers`` runs in flight on the shared pool (:class:`cosim.pool.Pool`);
+    """At most ``workers`` runs in flight on the shared pool (:class:`cosim.studies.pool.Pool`);
     ready tasks by priority (lower first), so that the sequential step-limit
     searches are never stuck behind the long convergence runs.  A task whose
     worker dies twice, or that raises, becomes a failed outcome of that task
@@ -319,7 +319,7 @@ def _substep_rows(config, conv_specs, sub_specs, fixed_specs, runs, ref, T):
 
 
 def _limit_rows(config, searches, probe_runs, refs, limit_T):
-    from ..reference import ReferenceConfig
+    from ..oracles.reference import ReferenceConfig
 
     limits, margins = [], []
     for (scen, alg), s in searches.items():
@@ -352,8 +352,8 @@ def _limit_rows(config, searches, probe_runs, refs, limit_T):
                "monotone": s.monotone,
                "reference_margin": (1.0 - max(ref.peak_xi.values())) if ref is not None and ref.peak_xi else math.nan,
                "linear_limit_ms": lin * 1e3, "linear_xi_d": xi_d, "linear_xi_u": xi_u,
-               "findings_md": (f"holds {f_hold * 1e3:g} ms, fails {f_fail * 1e3:g} ms" if f_hold else ""),
-               "agrees_with_findings": agrees}
+               "prototype": (f"holds {f_hold * 1e3:g} ms, fails {f_fail * 1e3:g} ms" if f_hold else ""),
+               "agrees_with_prototype": agrees}
         limits.append(row)
         for n in sorted(probes):
             o = probes[n]
@@ -393,7 +393,7 @@ def _verdict(config, conv_rows, order_rows, sub_rows, limit_rows) -> dict[str, A
     v["step_limits"] = {f"{r['scenario']}/{r['algorithm']}": {
         "h_limit_ms": r["h_limit_ms"], "first_failing_ms": r["first_failing_ms"],
         "margin_at_limit": r["margin_at_limit"], "linear_model_limit_ms": r["linear_limit_ms"],
-        "agrees_with_findings": r["agrees_with_findings"]}
+        "agrees_with_prototype": r["agrees_with_prototype"]}
         for r in limit_rows}
     v["flagged_runs"] = [f"{r['algorithm']} h = {r['h_ms']:g} ms: {r['funnel']}" for r in conv_rows if not r["valid"]]
     return v

@@ -5,7 +5,7 @@ Errors, eqs. (11)-(14), with ``o`` and ``t`` the 2nd and 3rd columns of R::
     e = p_d - p,  e_d = |e|,  e_o = (e . o) / e_d,  e_t = (e . t) / e_d
 
 Kinematic law, eq. (15) (the signs of (15); eq. (19) of the paper swaps
-gains and signs, a typo, see findings.md section 1)::
+gains and signs, a typo, see docs/facts.md §1)::
 
     u_d = k_d T(xi_d),   q_d = -k_t T(e_t / rho_t),   r_d = +k_o T(e_o / rho_o)
 
@@ -33,7 +33,7 @@ class PpcParams:
     """Gains and performance functions of the PPC law.
 
     Defaults are the paper's Sec. V values with the two smallest corrections
-    that make its own initial state admissible (findings.md section 1):
+    that make its own initial state admissible (docs/facts.md §1):
 
     - ``rho_o_0 = 0.8`` instead of 0.45: |e_o(0)| = 0.688 breaks condition b,
       and condition d (rho_o^2 + rho_t^2 < 1) caps rho_o(0) at 0.89;

@@ -86,7 +86,7 @@ class FunnelMonitor:
     maximal run of consecutive updates with at least one channel outside
     (|xi| >= 1); ``violations`` counts episodes, not points.
 
-    Use from a plain loop (as ``cosim.monolithic`` can)::
+    Use from a plain loop (as ``cosim.oracles.monolithic`` can)::
 
         mon = FunnelMonitor()
         for k in range(n):

@@ -72,7 +72,7 @@ forward Euler over the step (:meth:`LosPidLaw.advance`).
    roll drifts freely here) nor about pitch +-90 deg: the only degenerate
    direction is d = +-t (straight "up" in body axes), where e_psi = 0 and
    e_theta = +-pi/2 turns n toward d.  The signs follow n' = r o - q t
-   (findings.md section 1): r must follow b_o and q oppose b_t.  For
+   (docs/facts.md §1): r must follow b_o and q oppose b_t.  For
    display, ``psi_d = atan2(d_y, d_x)`` and
    ``theta_d = atan2(-d_z, hypot(d_x, d_y))`` (ZYX; psi_d is arbitrary
    when d is vertical, which the elevation clip prevents).
@@ -151,11 +151,11 @@ class LosPidParams:
     is tuned per scenario.
 
     Sources: the nominal model is :data:`auvppc.vehicle.TORPEDO_215`
-    (findings.md section 3); every pole and limit is our choice, tuned once
+    (docs/facts.md §3); every pole and limit is our choice, tuned once
     on the nominal paper vehicle and scenario (``docs/baseline.md``).
     """
 
-    # nominal model: the 215-kg torpedo, auvppc.vehicle.TORPEDO_215 (findings.md section 3)
+    # nominal model: the 215-kg torpedo, auvppc.vehicle.TORPEDO_215 (docs/facts.md §3)
     m_u: float = 215.0      # kg, surge inertia with added mass
     X_u: float = -70.0      # kg/s, linear surge damping
     m_q: float = 80.0       # kg m^2, pitch inertia with added mass

@@ -4,7 +4,7 @@ parameter defaults and the controller's input start values.
 - position p(0) = (-65, -15, 5) m, at rest (paper Sec. V);
 - R(0) = [[0,-1,0],[1,0,0],[0,0,1]] (yaw +90 deg, row-major): the paper's
   R(0) has determinant -1; this is the nearest proper rotation with the surge
-  axis along +y (findings.md section 1);
+  axis along +y (docs/facts.md §1);
 - p_d(0) = (-50, 0, 0) m: the paper's helix (``trajectory.TrajectoryParams``
   defaults) at t = 0.
 """

@@ -22,7 +22,7 @@ class VehicleParams:
 
     Defaults: the 215-kg torpedo of the underactuated-tracking literature
     (Repoulias & Papadopoulos 2007); the roll pair m_p = 40 kg m^2,
-    K_p = -50 kg m^2/s is our choice (findings.md section 3).
+    K_p = -50 kg m^2/s is our choice (docs/facts.md §3).
     """
 
     m_u: float = 215.0   # kg

@@ -321,7 +321,7 @@ def run(inst: Instance, points: Sequence[float], outputs: Sequence[str],
 
 # --------------------------------------------------------------------------- scenarios
 
-#: A proper rotation close to the paper's R(0) (yaw +90 deg; findings.md sec. 1).
+#: A proper rotation close to the paper's R(0) (yaw +90 deg; docs/facts.md §1).
 R_YAW90 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 R_NAMES = tuple(f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
 

@@ -141,7 +141,7 @@ def test_every_claimed_capability_is_exercised(model):
             continue
         module, test = COVERAGE[c]
         assert callable(getattr(importlib.import_module(module), test, None)), f"{c}: {module}::{test} is missing"
-    # what the build options say (cosim/build.py OPTIONS) is what is claimed
+    # what the build options say (cosim/build/__init__.py OPTIONS) is what is claimed
     assert {"canGetAndSetFMUstate", "canSerializeFMUstate", "canHandleVariableCommunicationStepSize"} <= set(claims)
     assert cs.get("canInterpolateInputs") == "false"
 

@@ -56,7 +56,7 @@ Bare FMU names resolve in, by priority: ``System.fmu_dir`` (from
 ``load_system(..., fmu_dir=...)``, ``[system] fmu_dir`` or
 ``--set system.fmu_dir=...``), the environment variable ``COSIM_FMU_DIR``,
 then the current directory.  (The engine knows no project: the AUV layer
-passes its own FMU directory, :func:`cosim.paths.fmu_dir`.)
+passes its own FMU directory, :func:`cosim.build.paths.fmu_dir`.)
 
 Every problem found is reported with its location (file or system name, then
 the TOML key) and collected: :class:`cosim.errors.SystemDescriptionError`

@@ -19,7 +19,7 @@ Used by :mod:`cosim.verify` and :mod:`cosim.campaign`.  Every worker is a
   (``TMPDIR`` points into the pool's own folder, so FMU extractions land
   there) and end with ``os._exit`` once their last result is sent: pythonfmu
   0.7.0's interpreter finalizer reads freed memory at a normal exit
-  (findings.md section 6, "corrupted double-linked list").
+  (docs/facts.md §6, "corrupted double-linked list").
   :meth:`Pool.close` stops idle workers, terminates busy ones (``kill=True``)
   and removes the pool's folder.
 """

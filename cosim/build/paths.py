@@ -25,7 +25,7 @@ ENV_HOME = "AUV_COSIM_HOME"
 #: Environment variable overriding where the FMUs are built and looked up.
 ENV_FMU_DIR = "COSIM_FMU_DIR"
 
-_PKG = Path(__file__).resolve().parent
+_PKG = Path(__file__).resolve().parent.parent   # the cosim package
 
 
 def checkout_root() -> Path | None:

@@ -52,7 +52,7 @@ Normalized errors, eqs. (17)-(18)::
     xi_o = e_o / rho_o,  xi_t = e_t / rho_t
     xi_u = (u - u_d) / rho_u,  xi_q = (q - q_d) / rho_q,  xi_r = (r - r_d) / rho_r
 
-Kinematic law, eq. (15) (the signs of (15), not of (19): findings.md, sec. 1)::
+Kinematic law, eq. (15) (the signs of (15), not of (19): docs/facts.md §1)::
 
     u_d = k_d T(xi_d),  q_d = -k_t T(xi_t),  r_d = +k_o T(xi_o)     (15)
 
@@ -159,9 +159,9 @@ _R0 = tuple(f"R0_{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3))
 _NU0 = ("u0", "v0", "w0", "p0", "q0", "r0")
 
 #: Plant defaults: the 215-kg torpedo (Repoulias & Papadopoulos 2007; roll
-#: pair m_p, K_p our choice, findings.md sec. 3) and the paper's initial
+#: pair m_p, K_p our choice, docs/facts.md §3) and the paper's initial
 #: state (Sec. V) with R(0) corrected to a proper rotation, yaw +90 deg
-#: (findings.md sec. 1).  Units: kg, kg m^2, kg/s, kg m^2/s, m, 1, m/s, rad/s.
+#: (docs/facts.md §1).  Units: kg, kg m^2, kg/s, kg m^2/s, m, 1, m/s, rad/s.
 PLANT_DEFAULTS: Mapping[str, float] = MappingProxyType({
     "m_u": 215.0, "m_v": 265.0, "m_w": 265.0,   # kg
     "m_p": 40.0, "m_q": 80.0, "m_r": 80.0,      # kg m^2 (m_p our choice)
@@ -177,7 +177,7 @@ PLANT_DEFAULTS: Mapping[str, float] = MappingProxyType({
 
 #: Controller defaults: paper Sec. V, with rho_o_0 = 0.8 (paper 0.45) and
 #: rho_r_0 = 3 (paper 2) so that the paper's own initial state is admissible
-#: (findings.md sec. 1).  Units: k_d m/s, k_o and k_t rad/s, k_u N,
+#: (docs/facts.md §1).  Units: k_d m/s, k_o and k_t rad/s, k_u N,
 #: k_q and k_r N m; rho_d and rho_low m, rho_o and rho_t 1, rho_u m/s,
 #: rho_q and rho_r rad/s; l_i 1/s.
 CONTROLLER_DEFAULTS: Mapping[str, float] = MappingProxyType({

@@ -5,15 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping, Union
 
-from .engine.export import export_system
-from .engine.system import System, apply_overrides
+from ..engine.export import export_system
+from ..engine.system import System, apply_overrides
 
 __all__ = ["ensure_project_fmus", "export"]
 
 
 def ensure_project_fmus(system: System) -> None:
     """Build the project's FMUs if ``system`` uses them from the project's FMU directory."""
-    from .build import MODELS, ensure_built
+    from . import MODELS, ensure_built
     from .paths import fmu_dir
 
     home = fmu_dir().resolve()
@@ -35,7 +35,7 @@ def export(scenario: Union[str, Path, System], format: str, out_dir: Union[str, 
     list of Path
         The files written, the main one first.
     """
-    from . import scenarios
+    from .. import scenarios
 
     if isinstance(scenario, System):
         system = apply_overrides(scenario, overrides) if overrides else scenario

@@ -59,7 +59,7 @@ def write_json(path, obj: Any) -> None:
     """Write ``obj`` as strict, indented JSON, atomically."""
     import json
 
-    from .engine.io import write_text
+    from ..engine.io import write_text
 
     write_text(path, json.dumps(json_ready(obj), indent=2, allow_nan=False) + "\n")
 

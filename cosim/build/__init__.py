@@ -159,8 +159,8 @@ def osp_model_description(model: str, fmu: Path):
     """
     from auvppc_fmi.ports import Member, ports_of
 
-    from .engine import ospis
-    from .engine.system import model_description
+    from ..engine import ospis
+    from ..engine.system import model_description
 
     md = model_description(fmu)
     variables = {v.name: v for v in md.modelVariables}
@@ -200,7 +200,7 @@ def write_ports(model: str, fmu: Path) -> Path | None:
     """
     from auvppc_fmi.ports import ports_of
 
-    from .engine import ospis
+    from ..engine import ospis
 
     if not ports_of(model):
         return None

@@ -25,7 +25,7 @@ from auvppc.control import PpcParams
 def save(fig, path, dpi: int = 110) -> None:
     """``fig.savefig`` to a temporary file beside ``path``, renamed into place
     (:func:`cosim.engine.io.atomic_path`): a reader never sees half a figure."""
-    from .engine.io import atomic_path
+    from ..engine.io import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi)

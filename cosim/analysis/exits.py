@@ -3,7 +3,7 @@
 Studies need the time and the channels of a run's first funnel exit
 (|xi_i| >= 1 for some channel i of d, o, t, u, q, r; eqs. (17)-(18)).  The
 controller says it in a log message too, but a message is for people: a
-rewording would break a regex silently (style.md, convention 12).  This
+rewording would break a regex silently (data, not prose, between parts: docs/architecture.md).  This
 module reads it from the recorded outputs, in this order:
 
 1. ``<controller>.funnel.first_exit_time`` [s] and

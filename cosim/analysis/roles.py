@@ -1,7 +1,7 @@
 """Which component of a system plays which part: the roles lookup, once.
 
 A role is found by the FMU's model name (the file stem of the component's
-FMU, which is the model identifier of our FMUs, style.md convention 5):
+FMU, which is the model identifier of our FMUs: one slave class per file, named as its FMU):
 
 =====================  ===============
 model                  role
