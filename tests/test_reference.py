@@ -36,7 +36,7 @@ from auvppc.so3 import quat_to_rot, rot_to_quat  # noqa: E402
 from auvppc.trajectory import Trajectory, TrajectoryParams  # noqa: E402
 from auvppc.vehicle import VehicleParams  # noqa: E402
 
-from cosim import reference as ref  # noqa: E402
+from cosim.oracles import reference as ref  # noqa: E402
 from cosim.oracles.reference import (  # noqa: E402
     CHANNELS,
     CONTROLLER_DEFAULTS,

@@ -273,7 +273,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--grid-current", type=float, help="fly the grid against this current [m/s]")
     ap.add_argument("--grid-only", action="store_true", help="the grid only (no feasibility, variants, figures)")
     args = ap.parse_args(argv)
-    from cosim import paths
+    from cosim.build import paths
     from cosim.build import ensure_built
     from cosim.analysis.plots import actuator_figure, errors_figure, funnels_figure, trajectory_figure
 
