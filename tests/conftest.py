@@ -75,3 +75,39 @@ def toy_fmu_dir(tmp_path_factory) -> _Path:
     for model in TOY_MODELS:
         FmuBuilder.build_FMU(_MASTER_TESTS / "toyfmus" / f"{model}.py", dest=dest)
     return dest
+
+
+# ---------------------------------------------------------------------------
+# C corpus section (tests/cfmus; for the checker, engine and crash tests)
+#
+# - builds the C FMUs of tests/cfmus ONCE per session (``cfmu_fmus``), loaded
+#   by path as ``cfmus_build`` so that no ``tests`` package is needed;
+# - skips (with the reason) when there is no C compiler.
+# ---------------------------------------------------------------------------
+import importlib.util as _ilu  # noqa: E402
+
+
+def load_cfmus_build():
+    """``tests/cfmus/build.py`` as a module (``build``, ``build_all``, ``MODELS``, ``find_cc``)."""
+    if "cfmus_build" in _sys.modules:
+        return _sys.modules["cfmus_build"]
+    spec = _ilu.spec_from_file_location("cfmus_build", _MASTER_TESTS / "cfmus" / "build.py")
+    mod = _ilu.module_from_spec(spec)
+    _sys.modules["cfmus_build"] = mod  # dataclasses resolve their module by name
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@_pytest.fixture(scope="session")
+def cfmu_fmus(tmp_path_factory) -> dict[str, _Path]:
+    """``{model identifier: .fmu}`` of the C corpus (Gain2, Gain3, ..., ExitFree2), built once per session."""
+    b = load_cfmus_build()
+    if b.find_cc() is None:
+        _pytest.skip("the C test FMUs need a C compiler (cc or gcc, or $CC)")
+    return b.build_all(tmp_path_factory.mktemp("cfmus"))
+
+
+@_pytest.fixture(scope="session")
+def cfmus_build():
+    """The corpus builder module ``tests/cfmus/build.py`` (its ``MODELS`` table, ``build``, ``build_all``)."""
+    return load_cfmus_build()
