@@ -3,7 +3,8 @@
  * fmi2GetBooleanStatus(fmi2Terminated) is then true and fmi2GetRealStatus(fmi2LastSuccessfulTime) is
  * t_end; a step that ends exactly at t_end completes, and the next one is discarded.
  * FMI 3.0: the step that reaches t_end returns fmi3OK with *terminateSimulation = true and
- * *lastSuccessfulTime = t_end. */
+ * *lastSuccessfulTime = t_end; with earlyReturnAllowed (fmi3InstantiateCoSimulation) and t_end inside the
+ * step, also *earlyReturn = true. */
 #define STRICT_STOP 0
 #define LAX_SETS 0
 #include "cfmu.h"

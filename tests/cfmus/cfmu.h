@@ -80,6 +80,7 @@ typedef struct {
 #else
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback logMessage;
+    int earlyReturnAllowed;
 #endif
 } Inst;
 

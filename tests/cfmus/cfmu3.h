@@ -45,7 +45,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     Inst *m;
-    (void)resources; (void)visible; (void)earlyReturnAllowed; (void)required; (void)intermediateUpdate;
+    (void)resources; (void)visible; (void)required; (void)intermediateUpdate;
     /* FMI 3.0, fmi3InstantiateCoSimulation: eventModeUsed may only be true if hasEventMode is true (it is false here). */
     if (eventModeUsed) {
         if (log) log(env, fmi3Error, "logStatusError", "fmi3InstantiateCoSimulation: eventModeUsed, but hasEventMode is false");
@@ -62,6 +62,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     }
     m->env = env;
     m->logMessage = log;
+    m->earlyReturnAllowed = earlyReturnAllowed ? 1 : 0;
     return m;
 }
 
@@ -359,8 +360,11 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 tc, fmi3Float64 h, fmi3Boolean
     r = run_step(m, tc, h);
     *lastSuccessfulTime = m->c.time;
     if (r == STEP_ERROR) return fmi3Error;
-    /* FMI 3.0, fmi3DoStep: terminateSimulation = true asks the importer to end with fmi3Terminate. */
+    /* FMI 3.0, fmi3DoStep: terminateSimulation = true asks the importer to end with fmi3Terminate.  A model that
+     * ends inside the step returns early at that time when the importer allowed early return at instantiation
+     * (no intermediate update is involved, so canReturnEarlyAfterIntermediateUpdate stays false). */
     *terminateSimulation = r == STEP_TERMINATE ? fmi3True : fmi3False;
+    *earlyReturn = r == STEP_TERMINATE && m->earlyReturnAllowed && m->c.time < tc + h ? fmi3True : fmi3False;
     return fmi3OK;
 }
 

@@ -276,6 +276,23 @@ def test_selfstop3_terminate_simulation(cfmu_fmus, tmp_path):
     assert logs.errors() == []
 
 
+def test_selfstop3_early_return(cfmu_fmus, tmp_path):
+    """With earlyReturnAllowed, the step that ends inside returns early at t_end, and fmpy labels the row t_end."""
+    logs = Logs()
+    md = read_model_description(str(cfmu_fmus["SelfStop3"]))
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(cfmu_fmus["SelfStop3"], tmp_path / "s"),
+                    modelIdentifier="SelfStop3", instanceName="t")
+    fmu.instantiate(loggingOn=True, earlyReturnAllowed=True, logMessage=logs.fmi3())
+    start(fmu, stop=1.0)
+    flags = [fmu.doStep(k * 0.1, 0.1) for k in range(6)]
+    assert [f[2] for f in flags] == [False] * 5 + [True] and flags[-1][1] is True
+    assert flags[-1][3] == pytest.approx(0.55)
+    fmu.terminate()
+    fmu.freeInstance()
+    r = simulate_fmu(str(cfmu_fmus["SelfStop3"]), early_return_allowed=True)
+    assert r["time"][-1] == pytest.approx(0.55) and r["elapsed"][-1] == pytest.approx(0.55)
+
+
 @pytest.mark.parametrize("ident, refuses", [("StopStrict2", True), ("StopStrict3", True), ("StopLax2", False),
                                             ("StopLax3", False)])
 def test_step_past_stop_time(cfmu_fmus, tmp_path, ident, refuses):
