@@ -119,6 +119,21 @@ def test_builder_tables_match_the_archives(cfmu_fmus, cfmus_build):
         is False
 
 
+def test_builder_refuses_what_it_cannot_build(cfmus_build, tmp_path):
+    with pytest.raises(ValueError, match="unknown corpus model 'Gian'; choose one of Gain,"):
+        cfmus_build.build("Gian", 2, tmp_path)
+    with pytest.raises(ValueError, match="Types is built for FMI 3 only, not 2"):
+        cfmus_build.build("Types", 2, tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_builder_is_deterministic(cfmu_fmus, cfmus_build, tmp_path):
+    """A rebuilt FMU has the same model description (and so the same GUID) as the session's."""
+    again = cfmus_build.build("Gain", 3, tmp_path)
+    assert again.name == "Gain3.fmu"
+    assert read_model_description(str(again)).guid == read_model_description(str(cfmu_fmus["Gain3"])).guid
+
+
 @pytest.mark.parametrize("ident", ["Gain2", "Gain3"])
 def test_gain_simulates(cfmu_fmus, ident):
     r = simulate_fmu(str(cfmu_fmus[ident]), start_values={"u": 2.0, "k": 0.5, "offset": 0.25})
