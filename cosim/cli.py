@@ -364,7 +364,7 @@ def main(argv=None) -> int:
 
 def entry() -> None:
     """The console script and ``python -m cosim``: :func:`main`, then exit without the
-    interpreter's finalizers (:func:`cosim.engine.master.fmi.hard_exit`)."""
-    from .engine.master.fmi import hard_exit
+    interpreter's finalizers (:func:`cosim.engine.fmi.hard_exit`)."""
+    from .engine.fmi import hard_exit
 
     hard_exit(main())

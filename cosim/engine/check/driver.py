@@ -1,56 +1,38 @@
 """Child side: drive one FMU through raw FMI 2.0 calls that return a status.
 
-Every call goes through :meth:`Instance.call`, which
+The FMI host layer (:mod:`cosim.engine.fmi`) loads the FMU, routes its log and refuses any call
+after fatal (:class:`AfterFatal`); this module adds what the checks need on top.  Every call goes
+through :meth:`Instance.call`, which
 
 - writes the call (function and arguments) into a small memory-mapped trace
   file before calling, so that if the call crashes the process the parent
   still knows which FMI call it was;
 - never raises on a status: it returns it (0 ok ... 4 fatal);
-- refuses any call on an instance that returned ``fmi2Fatal`` (FMI 2.0.4
-  §2.1.3: "it is not possible to call any other function for any of the FMU
-  instances"; pythonfmu 0.7.0 frees the slave on a Python exception, so a call
-  after it reads freed memory) by raising :class:`AfterFatal`.
-
-One logger callback lives as long as the process (fmpy's printf proxy keeps a
-single global pointer to the last logger it wrapped).  pythonfmu FMUs send
-finished messages and get the callback directly (a ``%s`` in a message would
-crash the proxy); others go through fmpy's proxy.
+- keeps the messages of status error or worse logged during the call.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 import mmap
 import os
-from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import c_double, c_int, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
+from ..fmi import (DISCARD, ERROR, FATAL, OK, STATUS_NAMES, WARNING, AfterFatal, Library2, LoadError, LogSink,
+                   status_name)
 from .model import Model, Options, read_model
 
 __all__ = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "STATUS", "AfterFatal", "LoadError", "Driver", "Instance",
            "InputSignal", "grid", "parameter_values", "status_name"]
 
-OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
-STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
+STATUS = STATUS_NAMES
 TRACE_BYTES = 1024
-
-
-def status_name(s: int | None) -> str:
-    if s is None:
-        return "no status"
-    return STATUS[s] if 0 <= s < len(STATUS) else f"illegal status {s}"
-
-
-class AfterFatal(Exception):
-    """A check tried to call an instance after it returned fmi2Fatal."""
-
-
-class LoadError(RuntimeError):
-    """The FMU's shared library cannot be loaded, or fmi2Instantiate returned NULL."""
+#: Log messages kept per instance.
+_KEEP = 200
 
 
 # --------------------------------------------------------------------------- trace
@@ -77,54 +59,6 @@ def read_trace(path: str) -> str:
         return Path(path).read_bytes().split(b"\0", 1)[0].decode("utf-8", "replace")
     except OSError:
         return ""
-
-
-# --------------------------------------------------------------------------- logger
-
-#: instance name -> [(status, category, message)]
-MESSAGES: dict[str, list[tuple[int, str, str]]] = {}
-#: instance name -> number of messages of status fmi2Error or worse logged so far (never trimmed)
-ERROR_COUNT: dict[str, int] = {}
-_KEEP = 200
-
-
-def _on_log(env, instance, status, category, message) -> None:
-    try:
-        name = instance.decode("utf-8", "replace") if instance else "?"
-        q = MESSAGES.setdefault(name, [])
-        q.append((int(status), (category or b"").decode("utf-8", "replace"),
-                  (message or b"").decode("utf-8", "replace")))
-        if int(status) >= ERROR:
-            ERROR_COUNT[name] = ERROR_COUNT.get(name, 0) + 1
-        if len(q) > 2 * _KEEP:
-            del q[:-_KEEP]
-    except Exception:  # never raise into C
-        pass
-
-
-_CALLBACKS: dict[bool, Any] = {}
-_LOGGER = None
-
-
-def _callbacks(proxy: bool):
-    global _LOGGER
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-
-    if proxy not in _CALLBACKS:
-        if _LOGGER is None:
-            _LOGGER = fmi2CallbackLoggerTYPE(_on_log)
-        cb = fmi2CallbackFunctions()
-        cb.logger = _LOGGER
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        if proxy:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(cb))
-        _CALLBACKS[proxy] = cb
-    return _CALLBACKS[proxy]
 
 
 # --------------------------------------------------------------------------- inputs and grids
@@ -208,40 +142,41 @@ def grid(start: float, stop: float, h: float, variable_ok: bool = True) -> np.nd
 # --------------------------------------------------------------------------- instances
 
 class Instance:
-    """One FMI 2.0 co-simulation instance of a :class:`Driver`'s FMU."""
+    """One FMI 2.0 co-simulation instance of a :class:`Driver`'s FMU (a host-layer
+    :class:`~cosim.engine.fmi.Instance2` with the trace and the per-call error messages)."""
 
     def __init__(self, driver: "Driver", name: str):
         self.driver = driver
         self.name = name
-        self.fatal = False
-        self.freed = False
         self.last = ""
         #: messages of status fmi2Error or worse the FMU logged during the last call
         self.logged_errors: list[str] = []
-        md = driver.model.md
-        cb = _callbacks(proxy=not driver.model.is_pythonfmu)
-        uri = Path(driver.model.unzip_dir, "resources").as_uri()
-        MESSAGES.pop(name, None)
-        ERROR_COUNT.pop(name, None)
         self.driver.trace.write(f"fmi2Instantiate({name!r})")
-        comp = driver.f["fmi2Instantiate"](name.encode("utf-8"), 1, md.guid.encode("utf-8"), uri.encode("utf-8"),
-                                           byref(cb), 0, 1)
-        if not comp:
-            raise LoadError(f"fmi2Instantiate({name!r}) returned NULL; log: {self.log_tail()}")
-        self.c = c_void_p(comp)
+        try:
+            self.host = driver.lib.instantiate(name, driver.sink)
+        except LoadError:
+            raise LoadError("fmi2Instantiate", f"fmi2Instantiate({name!r}) returned NULL; "
+                            f"log: {self.log_tail()}") from None
+        self.c = self.host.handle
+
+    @property
+    def fatal(self) -> bool:
+        return self.host.fatal
+
+    @property
+    def freed(self) -> bool:
+        return self.host.freed
 
     # -- raw calls
     def call(self, fname: str, *args, show: str = "") -> int:
-        if self.fatal:
+        if self.host.fatal:
             raise AfterFatal(f"{self.name}: {fname} after fmi2Fatal")
         self.last = f"{fname}({show})" if show else f"{fname}()"
         self.driver.trace.write(f"{self.name}: {self.last}")
-        before = ERROR_COUNT.get(self.name, 0)
-        st = int(self.driver.f[fname](self.c, *args))
-        n = ERROR_COUNT.get(self.name, 0) - before
-        self.logged_errors = ([m for s, _, m in MESSAGES.get(self.name, []) if s >= ERROR][-n:] if n > 0 else [])
-        if st >= FATAL:
-            self.fatal = True
+        before = self.host.errors_logged()
+        st = self.host.call(fname, *args)
+        n = self.host.errors_logged() - before
+        self.logged_errors = self.errors[-n:] if n > 0 else []
         return st
 
     def setup(self, start: float, stop: float | None = None, tol: float | None = None) -> int:
@@ -265,10 +200,9 @@ class Instance:
 
     def free(self) -> None:
         """fmi2FreeInstance, unless the instance returned fatal (then it is leaked on purpose)."""
-        if not self.freed and not self.fatal:
-            self.freed = True
+        if not self.host.freed and not self.host.fatal:
             self.driver.trace.write(f"{self.name}: fmi2FreeInstance()")
-            self.driver.f["fmi2FreeInstance"](self.c)
+        self.host.free()
 
     # -- values
     def set(self, values: Mapping[str, Any]) -> int:
@@ -312,39 +246,40 @@ class Instance:
                 out[i] = float(x)
         return worst, out
 
-    # -- FMU state
+    # -- FMU state (the host layer's calls, traced here)
+    def _traced(self, fname: str, show: str, thunk: Callable[[], Any]) -> Any:
+        if self.host.fatal:
+            raise AfterFatal(f"{self.name}: {fname} after fmi2Fatal")
+        self.last = f"{fname}({show})"
+        self.driver.trace.write(f"{self.name}: {self.last}")
+        before = self.host.errors_logged()
+        out = thunk()
+        n = self.host.errors_logged() - before
+        self.logged_errors = self.errors[-n:] if n > 0 else []
+        return out
+
     def get_state(self) -> tuple[int, c_void_p]:
-        s = c_void_p()
-        return self.call("fmi2GetFMUstate", byref(s)), s
+        return self._traced("fmi2GetFMUstate", "", self.host.get_state)
 
     def set_state(self, s: c_void_p) -> int:
-        return self.call("fmi2SetFMUstate", s)
+        return self._traced("fmi2SetFMUstate", "", lambda: self.host.set_state(s))
 
     def free_state(self, s: c_void_p) -> int:
-        return self.call("fmi2FreeFMUstate", byref(s))
+        return self._traced("fmi2FreeFMUstate", "", lambda: self.host.free_state(s))
 
     def serialize(self, s: c_void_p) -> tuple[int, bytes]:
-        size = c_size_t()
-        st = self.call("fmi2SerializedFMUstateSize", s, byref(size))
-        if st > WARNING:
-            return st, b""
-        buf = ctypes.create_string_buffer(size.value)
-        st2 = self.call("fmi2SerializeFMUstate", s, buf, size, show=f"{size.value} bytes")
-        return max(st, st2), buf.raw
+        return self._traced("fmi2SerializeFMUstate", "", lambda: self.host.serialize(s))
 
     def deserialize(self, blob: bytes) -> tuple[int, c_void_p]:
-        s = c_void_p()
-        buf = ctypes.create_string_buffer(blob, len(blob))
-        return self.call("fmi2DeSerializeFMUstate", buf, c_size_t(len(blob)), byref(s),
-                         show=f"{len(blob)} bytes"), s
+        return self._traced("fmi2DeSerializeFMUstate", f"{len(blob)} bytes", lambda: self.host.deserialize(blob))
 
     # -- log
     def log_tail(self, n: int = 5) -> list[str]:
-        return [f"[{status_name(s)}] {m}" for s, _, m in MESSAGES.get(self.name, [])[-n:]]
+        return [f"[{status_name(m.status)}] {m.message}" for m in self.driver.sink.of(self.name)[-n:]]
 
     @property
     def errors(self) -> list[str]:
-        return [m for s, _, m in MESSAGES.get(self.name, []) if s >= ERROR]
+        return [m.message for m in self.driver.sink.of(self.name) if m.status >= ERROR]
 
 
 class Driver:
@@ -361,8 +296,6 @@ class Driver:
     """
 
     def __init__(self, fmu: str, unzip_dir: str, options: Options, trace_path: Optional[str] = None):
-        from fmpy.fmi2 import FMU2Slave
-
         self.trace = _Trace(trace_path)
         self.options = options
         self.model = read_model(fmu, unzip_dir)
@@ -371,14 +304,10 @@ class Driver:
         self.names = {("Integer" if v.type == "Enumeration" else v.type, v.valueReference): v.name
                       for v in md.modelVariables}
         self.trace.write("load the shared library")
-        try:
-            self.slave = FMU2Slave(guid=md.guid, unzipDirectory=str(self.model.unzip_dir),
-                                   modelIdentifier=self.model.identifier, instanceName="fmucheck")
-        except Exception as exc:
-            raise LoadError(f"cannot load the FMU's binary for this platform: {exc}") from exc
-        self.f = {}
-        for name, fn in self.slave._functions.items():
-            self.f[name] = fn
+        self.lib = Library2(self.model.unzip_dir, md)
+        self.f = self.lib.functions
+        #: the log of every instance of this driver (the most recent messages of each)
+        self.sink = LogSink(keep=_KEEP)
         self.start, self.stop, self.h, self.note = self.model.experiment(options)
         self.variable_ok = self.model.flags["canHandleVariableCommunicationStepSize"]
         self.signal: Optional[Callable[[float], dict]] = InputSignal(self.model, options.inputs) \

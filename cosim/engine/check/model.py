@@ -8,19 +8,13 @@ from the extracted directory (cheap: about 10 ms).
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
+from ..fmi import FmuUnreadable, extract, read_description
+
 __all__ = ["FmuUnreadable", "Model", "read_model", "Options"]
-
-
-class FmuUnreadable(Exception):
-    """The FMU cannot be read as an FMI 2.0 co-simulation FMU (exit status 2).
-
-    The message names the file and what is wrong with it.
-    """
 
 
 @dataclass(frozen=True)
@@ -169,36 +163,21 @@ def read_model(path: str | Path, unzip_dir: str | Path | None = None) -> Model:
     Raises
     ------
     FmuUnreadable
-        The file is missing, not a zip archive, has no readable
-        ``modelDescription.xml``, is not FMI 2.0, or has no CoSimulation
-        element.
+        What :func:`cosim.engine.fmi.read_description` refuses (not a regular
+        zip file, over the archive limits, no ``modelDescription.xml``, FMI
+        1.0, no co-simulation, a modelIdentifier that is no C identifier), or
+        an FMU that is not FMI 2.0.
     """
     import tempfile
 
-    from fmpy import read_model_description
-
     p = Path(path)
-    if not p.is_file():
-        raise FmuUnreadable(f"{p}: no such file; give the path of an .fmu archive")
-    if not zipfile.is_zipfile(p):
-        raise FmuUnreadable(f"{p}: not a zip archive, so not an FMU (FMI 2.0.4 §2.3)")
+    md = read_description(p, validate=False)
+    if md.fmiVersion != "2.0":
+        raise FmuUnreadable(f"{p}: fmiVersion is {md.fmiVersion!r}; this checker tests FMI 2.0 only")
     if unzip_dir is None:
         unzip_dir = Path(tempfile.mkdtemp(prefix=f"fmucheck-{p.stem}-"))
     unzip_dir = Path(unzip_dir)
     if not (unzip_dir / "modelDescription.xml").exists():
-        try:
-            with zipfile.ZipFile(p) as z:
-                z.extractall(unzip_dir)
-        except (zipfile.BadZipFile, OSError) as exc:
-            raise FmuUnreadable(f"{p}: cannot extract the archive: {exc}") from exc
-    if not (unzip_dir / "modelDescription.xml").exists():
-        raise FmuUnreadable(f"{p}: the archive has no modelDescription.xml at its root (FMI 2.0.4 §2.3)")
-    try:
-        md = read_model_description(str(unzip_dir / "modelDescription.xml"), validate=False)
-    except Exception as exc:  # fmpy raises several kinds
-        raise FmuUnreadable(f"{p}: modelDescription.xml cannot be read: {exc}") from exc
-    if md.fmiVersion != "2.0":
-        raise FmuUnreadable(f"{p}: fmiVersion is {md.fmiVersion!r}; this checker tests FMI 2.0 only")
-    if md.coSimulation is None:
-        raise FmuUnreadable(f"{p}: no <CoSimulation> element; this checker tests co-simulation FMUs only")
+        unzip_dir.mkdir(parents=True, exist_ok=True)
+        extract(p, unzip_dir)
     return Model(p.resolve(), unzip_dir.resolve(), md, _flags(md.coSimulation))

@@ -23,7 +23,9 @@ import time
 
 def serve() -> None:
     from . import child, sequence  # noqa: F401  (preload everything a child needs)
-    import fmpy.fmi2  # noqa: F401
+    from ..fmi import preload
+
+    preload()
 
     out = sys.stdout
     for line in sys.stdin:

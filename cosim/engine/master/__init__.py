@@ -2,8 +2,8 @@
 
 Time is ``t_k = t0 + k*h`` from an integer counter ``k``; ``n = (stop - t0)/h``
 macro-steps are taken.  The master knows FMI, not physics.  Its units:
-:mod:`.plan` (orders, buffers, bounds; no FMU needed), :mod:`.fmi` (every use
-of fmpy's internals: extraction, logger, instances), :mod:`.codegen` (the
+:mod:`.plan` (orders, buffers, bounds; no FMU needed), :mod:`cosim.engine.fmi`
+(the FMI host layer: extraction, logger, instances), :mod:`.codegen` (the
 generated loop), :mod:`.recording` (the structured-array recording and
 :class:`Result`), :mod:`.halt` (stopping on request); this module drives them.
 
@@ -79,9 +79,9 @@ from typing import Any, Callable, Union
 from ..errors import CosimError, SystemDescriptionError
 from ..io import DirectoryLock, check_writable, write_text
 from ..system import Resolution, System, dump_system, resolve
-from . import fmi
+from .. import fmi
+from ..fmi import FmuUnreadable, LoadError, LogSink, extracted_fmu
 from .codegen import generate
-from .fmi import LoadError, LogSink, extracted_fmu
 from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order
 from .recording import Result
@@ -114,7 +114,6 @@ class Master:
         self.rows_done = 0
         self.steps_done = 0
         self.interrupted: str | None = None
-        self.callbacks: dict[bool, Any] = {}
         self.loop_code = None
 
     # -- FMI helpers (initialization and teardown; not the hot loop)
@@ -125,18 +124,21 @@ class Master:
         return CosimError(u.name, call, t, status, self.sink.of(u.name), detail)
 
     def _call(self, u: Unit, call: str, t: float, *args) -> None:
-        """``call`` on ``u``; a status worse than warning, or an error logged during it, fails."""
-        before = u.inst.errors_logged()
-        st = u.inst.call(call, *args)
-        if st > 1:
-            raise self._fail(u, call, t, st)
-        if u.inst.errors_logged() > before:
-            raise self._fail(u, call, t, fmi.ERROR, "returned fmi2OK but logged an error")
+        """``call`` on ``u`` at the checked level: a status worse than warning, or an error logged
+        during it, fails."""
+        try:
+            u.inst.checked_call(call, *args, time=t)
+        except CosimError as exc:
+            if exc.status is not None and exc.status > 1:
+                u.failed = exc.status
+            raise
 
     def load(self) -> None:
         for u in self.units:
             try:
-                u.inst = fmi.Instance(u.name, u.path, u.md, self.sink, self.callbacks)
+                u.inst = fmi.Library2(extracted_fmu(u.path), u.md).instantiate(u.name, self.sink)
+            except FmuUnreadable as exc:
+                raise self._fail(u, "load", self.t0, None, str(exc)) from exc
             except LoadError as exc:
                 raise self._fail(u, exc.call, self.t0, None, exc.detail) from exc
 
@@ -279,7 +281,8 @@ class Master:
                 u.inst = None
                 continue
             try:
-                st = inst.free(terminate=u.exited and u.failed is None)
+                st = inst.terminate() if u.exited and u.failed is None else None
+                inst.free()
                 if st is not None and st > 1:
                     u.failed = st
                     if normal and first is None:

@@ -102,21 +102,12 @@ def check_structure(system: System) -> list[str]:
 
 # --------------------------------------------------------------------------- model descriptions
 
-_MD_CACHE: dict[tuple[str, int, int], Any] = {}
-
-
 def model_description(path: Union[str, Path]):
-    """:func:`fmpy.read_model_description` of an FMU, cached by path, mtime and size."""
-    from fmpy import read_model_description
+    """The model description of an FMU (:func:`cosim.engine.fmi.read_description`: the archive
+    limits, fmiVersion and modelIdentifier checked), cached by path, mtime and size."""
+    from ..fmi import read_description
 
-    p = Path(path).resolve()
-    st = p.stat()
-    key = (str(p), st.st_mtime_ns, st.st_size)
-    md = _MD_CACHE.get(key)
-    if md is None:
-        md = read_model_description(str(p))
-        _MD_CACHE[key] = md
-    return md
+    return read_description(path)
 
 
 @dataclass(frozen=True)
@@ -249,13 +240,13 @@ def resolve(system: System) -> Resolution:
             err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: no file {p} (bare names resolve in the FMU "
                        f"directory; set system.fmu_dir or COSIM_FMU_DIR, or give a path)")
             continue
-        if not p.is_file():
+        if not p.exists():
             err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: no such file {p}")
             continue
         try:
             md = model_description(p)
-        except Exception as exc:  # fmpy raises plain Exceptions for invalid descriptions
-            err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: cannot read the model description: {exc}")
+        except Exception as exc:  # FmuUnreadable: one line naming the file and what is wrong
+            err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: {exc}")
             continue
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             err.append(f"{loc}: {label} {p.name} is not an FMI 2.0 co-simulation FMU "

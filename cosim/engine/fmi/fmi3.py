@@ -1,0 +1,194 @@
+"""FMI 3.0 co-simulation on fmpy's ``FMU3Slave``: the library and :class:`Instance3`, with the
+method names of :class:`~cosim.engine.fmi.fmi2.Instance2` where FMI has the same concept.
+
+Setup: FMI 3.0 has no ``setupExperiment``; :meth:`Instance3.setup` keeps the experiment and
+:meth:`Instance3.enter_initialization` passes it to ``fmi3EnterInitializationMode``.
+Values: ``get_<type>(vrs, n_values=None)``; ``n_values`` is the number of scalars, larger than
+``len(vrs)`` when some variables are arrays (FMI 3.0 §2.2.6.2: serialized row-major).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from ctypes import (POINTER, byref, c_bool, c_char_p, c_double, c_float, c_int8, c_int16, c_int32, c_int64,
+                    c_size_t, c_uint, c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
+from pathlib import Path
+from typing import Any, Sequence, Union
+
+from .archive import resource_path
+from .instance import BaseInstance, LoadError, StepResult
+from .logger import LogSink, fmi3_logger, route3, unroute
+from .status import WARNING
+
+__all__ = ["Library3", "Instance3", "TYPES3"]
+
+#: FMI 3.0 numeric and Boolean types: name -> ctypes type.
+TYPES3: dict[str, Any] = {"Float32": c_float, "Float64": c_double, "Int8": c_int8, "UInt8": c_uint8,
+                          "Int16": c_int16, "UInt16": c_uint16, "Int32": c_int32, "UInt32": c_uint32,
+                          "Int64": c_int64, "UInt64": c_uint64, "Boolean": c_bool}
+
+
+class Library3:
+    """The binary of an extracted FMI 3.0 FMU, loaded (fmpy's ``FMU3Slave``)."""
+
+    version = "3.0"
+
+    def __init__(self, unzip_dir: Union[str, Path], md: Any):
+        from fmpy.fmi3 import FMU3Slave
+
+        self.unzip_dir = str(unzip_dir)
+        self.md = md
+        try:
+            self.slave = FMU3Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
+                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cosim")
+        except Exception as exc:
+            raise LoadError("load", f"cannot load the FMU's binary for this platform: {exc}") from exc
+        #: the raw FMI functions by name (fmpy's prototypes)
+        self.functions: dict[str, Any] = self.slave._functions
+
+    def instantiate(self, name: str, sink: LogSink, logging_on: bool = True, event_mode: bool = False,
+                    early_return: bool = False) -> "Instance3":
+        """A new :class:`Instance3` (``fmi3InstantiateCoSimulation``)."""
+        return Instance3(self, name, sink, logging_on, event_mode, early_return)
+
+
+def _typed(kind: str):
+    ctype = TYPES3[kind]
+
+    def get(self, vrs: Sequence[int], n_values: int | None = None) -> tuple[int, list]:
+        n = len(vrs)
+        m = n if n_values is None else int(n_values)
+        buf = (ctype * m)()
+        st = self.call(f"fmi3Get{kind}", (c_uint * n)(*vrs), n, buf, m)
+        return st, list(buf)
+
+    def set_(self, vrs: Sequence[int], values: Sequence) -> int:
+        n, m = len(vrs), len(values)
+        return self.call(f"fmi3Set{kind}", (c_uint * n)(*vrs), n, (ctype * m)(*values), m)
+
+    get.__doc__ = f"``fmi3Get{kind}``: ``(status, values)``."
+    set_.__doc__ = f"``fmi3Set{kind}``: the status."
+    return get, set_
+
+
+class Instance3(BaseInstance):
+    """One FMI 3.0 co-simulation instance (raw level; ``inst.checked.<method>`` raises)."""
+
+    version = "3.0"
+
+    def __init__(self, lib: Library3, name: str, sink: LogSink, logging_on: bool = True, event_mode: bool = False,
+                 early_return: bool = False):
+        from fmpy.fmi3 import fmi3IntermediateUpdateCallback
+
+        super().__init__(name, sink)
+        self.lib = lib
+        self.functions = lib.functions
+        self.slave = lib.slave
+        self._experiment: tuple[float | None, float, float | None] = (None, 0.0, None)
+        sink.forget(name)
+        self.env = route3(sink, name)
+        self._update = fmi3IntermediateUpdateCallback()  # NULL: no intermediate updates
+        self.last_call = "fmi3InstantiateCoSimulation"
+        inst = self.functions["fmi3InstantiateCoSimulation"](
+            name.encode("utf-8"), lib.md.guid.encode("utf-8"), resource_path(lib.unzip_dir).encode("utf-8"),
+            False, bool(logging_on), bool(event_mode), bool(early_return), (c_uint * 0)(), 0,
+            c_void_p(self.env), fmi3_logger(), self._update)
+        if not inst:
+            unroute(self.env)
+            raise LoadError("fmi3InstantiateCoSimulation", "returned NULL")
+        self.handle = c_void_p(inst)
+        self.ptr = self.handle
+        self.slave.component = inst
+
+    # -- lifecycle
+    def setup(self, start: float, stop: float | None = None, tolerance: float | None = None) -> int:
+        """Keep the experiment for :meth:`enter_initialization` (FMI 3.0 has no setupExperiment)."""
+        self.time = float(start)
+        self._experiment = (tolerance, float(start), stop)
+        return 0
+
+    def enter_initialization(self) -> int:
+        tol, start, stop = self._experiment
+        return self.call("fmi3EnterInitializationMode", tol is not None, tol or 0.0, start, stop is not None,
+                         stop if stop is not None else 0.0)
+
+    def exit_initialization(self) -> int:
+        return self.call("fmi3ExitInitializationMode")
+
+    def enter_step_mode(self) -> int:
+        return self.call("fmi3EnterStepMode")
+
+    def do_step(self, t: float, h: float, no_set_prior: bool = True) -> StepResult:
+        """``fmi3DoStep`` with its flags terminateSimulation, earlyReturn and lastSuccessfulTime."""
+        event, term, early, last = c_bool(), c_bool(), c_bool(), c_double(float("nan"))
+        st = self.call("fmi3DoStep", float(t), float(h), bool(no_set_prior), byref(event), byref(term),
+                       byref(early), byref(last))
+        if st <= WARNING:
+            self.time = last.value if early.value else float(t) + float(h)
+        return StepResult(st, bool(term.value), bool(early.value), float(last.value), bool(event.value))
+
+    def terminate(self) -> int:
+        return self.call("fmi3Terminate")
+
+    def reset(self) -> int:
+        return self.call("fmi3Reset")
+
+    def free(self) -> None:
+        """``fmi3FreeInstance``; after fatal nothing is called (the instance is leaked on purpose)."""
+        if not (self.freed or self.fatal):
+            self.last_call = "fmi3FreeInstance"
+            self.functions["fmi3FreeInstance"](self.handle)
+            unroute(self.env)
+        self.freed = True
+        return None
+
+    # -- values
+    get_float32, set_float32 = _typed("Float32")
+    get_float64, set_float64 = _typed("Float64")
+    get_int8, set_int8 = _typed("Int8")
+    get_uint8, set_uint8 = _typed("UInt8")
+    get_int16, set_int16 = _typed("Int16")
+    get_uint16, set_uint16 = _typed("UInt16")
+    get_int32, set_int32 = _typed("Int32")
+    get_uint32, set_uint32 = _typed("UInt32")
+    get_int64, set_int64 = _typed("Int64")
+    get_uint64, set_uint64 = _typed("UInt64")
+    get_boolean, set_boolean = _typed("Boolean")
+
+    def get_string(self, vrs: Sequence[int], n_values: int | None = None) -> tuple[int, list[str]]:
+        n = len(vrs)
+        m = n if n_values is None else int(n_values)
+        buf = (c_char_p * m)()
+        st = self.call("fmi3GetString", (c_uint * n)(*vrs), n, buf, m)
+        return st, [(b or b"").decode("utf-8", "replace") for b in buf]
+
+    def set_string(self, vrs: Sequence[int], values: Sequence[str]) -> int:
+        n, m = len(vrs), len(values)
+        return self.call("fmi3SetString", (c_uint * n)(*vrs), n,
+                         (c_char_p * m)(*(str(v).encode("utf-8") for v in values)), m)
+
+    # -- FMU state
+    def get_state(self) -> tuple[int, c_void_p]:
+        s = c_void_p()
+        return self.call("fmi3GetFMUState", byref(s)), s
+
+    def set_state(self, state: c_void_p) -> int:
+        return self.call("fmi3SetFMUState", state)
+
+    def free_state(self, state: c_void_p) -> int:
+        return self.call("fmi3FreeFMUState", byref(state))
+
+    def serialize(self, state: c_void_p) -> tuple[int, bytes]:
+        size = c_size_t()
+        st = self.call("fmi3SerializedFMUStateSize", state, byref(size))
+        if st > WARNING:
+            return st, b""
+        buf = ctypes.create_string_buffer(size.value)
+        st2 = self.call("fmi3SerializeFMUState", state, ctypes.cast(buf, POINTER(c_uint8)), size)
+        return max(st, st2), buf.raw
+
+    def deserialize(self, blob: bytes) -> tuple[int, c_void_p]:
+        s = c_void_p()
+        buf = ctypes.create_string_buffer(blob, len(blob))
+        return self.call("fmi3DeserializeFMUState", ctypes.cast(buf, POINTER(c_uint8)), c_size_t(len(blob)),
+                         byref(s)), s
