@@ -548,7 +548,6 @@ de = m.md.defaultExperiment
 t0, t1, h = float(de.startTime), float(de.stopTime), float(de.stepSize)
 if ARGS["engine"] == "fmpy":
     from fmpy import simulate_fmu
-    MESSAGES.clear()
     r = simulate_fmu(str(m.unzip_dir), start_time=t0, stop_time=t1, output_interval=h,
                      output=[v for v in m.outputs if m.vars[v].type == "Real"], logger=None)
     RESULT["rows"] = len(r)

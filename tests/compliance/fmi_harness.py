@@ -5,9 +5,10 @@ What it gives a test
 --------------------
 - :class:`Model`: one FMU, extracted once, with its model description and
   variables by name.
-- :class:`Instance`: one ``fmpy.fmi2.FMU2Slave`` whose FMI calls return the
-  status (0 ok ... 4 fatal) instead of raising, and whose log messages are
-  collected per instance (``inst.messages``, ``inst.errors``).
+- :class:`Instance`: one FMI 2.0 instance of the engine's FMI host layer
+  (:mod:`cosim.engine.fmi`) whose calls return the status (0 ok ... 4 fatal)
+  instead of raising, and whose log messages are collected per instance
+  (``inst.messages``, ``inst.errors``).
 - :func:`run`: drive an instance over a partition of time with inputs given
   as a function of time; returns an ``(n + 1, m)`` float array of outputs.
 - :data:`SCENARIOS`: for each FMU, parameters and inputs of a deterministic
@@ -17,14 +18,11 @@ What it gives a test
 
 Pitfalls handled here (measured with fmpy 0.3.32 and pythonfmu 0.7.0)
 ----------------------------------------------------------------------
-- fmpy's logger proxy (``fmpy.logging.addLoggerProxy``) stores ONE global
-  pointer to the Python logger; every FMU in the process logs through the
-  last one registered, whatever callbacks it was instantiated with.  A
-  temporary ctypes callback there (as ``simulate_fmu(logger=...)`` creates)
-  dangles once collected.  So this module registers one module-level logger
-  that is never collected, re-registers it before every instantiation, and
-  routes messages by instance name.  Tests never pass ``logger=`` to
-  ``simulate_fmu``.
+- The logger: the host layer's (:mod:`cosim.engine.fmi.logger`), one
+  callback for the life of the process, routing messages by instance name
+  into one :class:`~cosim.engine.fmi.LogSink`.  Tests never pass
+  ``logger=`` to ``simulate_fmu`` (fmpy's printf proxy keeps one global
+  pointer to the last logger it wrapped).
 - A Python exception in any slave callback comes back as ``fmi2Fatal``.
   After a fatal, even ``fmi2FreeInstance`` is unsafe in the same process:
   pythonfmu 0.7.0's exception handler DECREFs the slave's class, instance and
@@ -48,19 +46,14 @@ import math
 import subprocess
 import sys
 import textwrap
-import zipfile
 from collections import defaultdict
-from ctypes import byref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-from fmpy import calloc, free, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-from fmpy.logging import addLoggerProxy
+
+from cosim.engine.fmi import AfterFatal, Library2, LogSink, extract, fmi2_callbacks, read_description
 
 HERE = Path(__file__).resolve().parent
 #: the project's FMUs (cosim.build.MODELS): the paper's four, the REMUS 100 at actuator level and its
@@ -71,39 +64,14 @@ OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
 # --------------------------------------------------------------------------- logging
 
-#: instance name -> [(status, category, message)], filled by the FMUs' logger.
-MESSAGES: dict[str, list[tuple[int, str, str]]] = defaultdict(list)
+#: every instance's log, by instance name (the host layer's logger fills it)
+SINK = LogSink(keep=100_000)
 
 
-def _decode(b) -> str:
-    return b.decode("utf-8", "replace") if b else ""
-
-
-def _log(env, instance_name, status, category, message):  # called from C: keep it trivial
-    # fmpy's printf proxy has already turned "%%" into "%"; "##" is the FMI Library's escape of "#"
-    # (the FMUs escape both), so undo it as an FMI Library host would
-    MESSAGES[_decode(instance_name)].append((int(status), _decode(category),
-                                             _decode(message).replace("##", "#")))
-
-
-_LOGGER = fmi2CallbackLoggerTYPE(_log)               # module-level: never collected
-_ALLOCATE = fmi2CallbackAllocateMemoryTYPE(calloc)
-_FREE = fmi2CallbackFreeMemoryTYPE(free)
-
-
-def make_callbacks(allocate=None, free_memory=None) -> fmi2CallbackFunctions:
-    """Fresh callbacks whose logger is this module's router.
-
-    ``addLoggerProxy`` replaces ``cb.logger`` by fmpy's variadic proxy and
-    points the proxy's global target at :func:`_log` again (another user of
-    the proxy may have re-pointed it since).
-    """
-    cb = fmi2CallbackFunctions()
-    cb.logger = _LOGGER
-    cb.allocateMemory = allocate or _ALLOCATE
-    cb.freeMemory = free_memory or _FREE
-    addLoggerProxy(byref(cb))
-    return cb
+def make_callbacks(allocate=None, free_memory=None):
+    """Fresh ``fmi2CallbackFunctions`` logging into :data:`SINK` through fmpy's printf proxy;
+    ``allocate`` / ``free_memory`` replace the memory callbacks."""
+    return fmi2_callbacks(SINK, proxy=True, allocate=allocate, free_memory=free_memory)
 
 
 # --------------------------------------------------------------------------- models
@@ -118,11 +86,11 @@ class Model:
             self.unzip_dir = self.fmu.with_suffix("")
         else:
             self.unzip_dir = Path(unzip_dir)
+        self.md = read_description(self.fmu)
         if not (self.unzip_dir / "modelDescription.xml").exists():
             self.unzip_dir.mkdir(parents=True, exist_ok=True)
-            with zipfile.ZipFile(self.fmu) as z:
-                z.extractall(self.unzip_dir)
-        self.md = read_model_description(str(self.unzip_dir / "modelDescription.xml"))
+            extract(self.fmu, self.unzip_dir)
+        self._lib: Library2 | None = None
         self.cs = self.md.coSimulation
         self.identifier = self.cs.modelIdentifier
         self.vars = {v.name: v for v in self.md.modelVariables}
@@ -151,48 +119,45 @@ _counter = itertools.count()
 
 
 class Instance:
-    """An FMU2Slave whose calls return a status and whose log is collected.
+    """A host-layer FMI 2.0 instance whose calls return a status and whose log is collected.
 
-    ``inst.call("doStep", t, h)`` returns the FMI status; typed helpers
-    :meth:`set` and :meth:`get` work by variable name.  After a status of
-    fatal, only :meth:`free` may be called.
+    ``inst.call("doStep", t, h)`` (fmpy's friendly method names) returns the FMI status; typed
+    helpers :meth:`set` and :meth:`get` work by variable name.  After a status of fatal, only
+    :meth:`free` may be called (it then calls nothing).
     """
 
     def __init__(self, model: Model, name: str | None = None, callbacks=None, logging_on: bool = True,
                  resource_uri: str | None = None):
-        """``resource_uri``: pass this fmuResourceLocation instead of fmpy's
-        (``Path.as_uri()``, which percent-encodes spaces and non-ASCII)."""
+        """``resource_uri``: pass this fmuResourceLocation instead of the host layer's."""
         self.model = model
         self.name = name or f"{model.name}#{next(_counter)}"
-        MESSAGES.pop(self.name, None)
-        self.fmu = FMU2Slave(guid=model.md.guid, unzipDirectory=str(model.unzip_dir),
-                             modelIdentifier=model.identifier, instanceName=self.name)
-        cb = callbacks or make_callbacks()
-        if resource_uri is None:
-            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
-        else:
-            from fmpy.fmi2 import fmi2CoSimulation
+        if model._lib is None:
+            model._lib = Library2(model.unzip_dir, model.md)
+        self.host = model._lib.instantiate(self.name, SINK, logging_on=logging_on, callbacks=callbacks,
+                                           resource=resource_uri)
 
-            self.fmu.callbacks = cb
-            self.fmu.component = self.fmu.fmi2Instantiate(
-                self.name.encode("utf-8"), fmi2CoSimulation, model.md.guid.encode("utf-8"),
-                resource_uri.encode("utf-8"), byref(cb), 0, int(logging_on))
-            if not self.fmu.component:
-                raise RuntimeError(f"fmi2Instantiate returned NULL for {resource_uri!r}")
-        self.fatal = False
-        self.freed = False
+    @property
+    def fmu(self):
+        """fmpy's ``FMU2Slave``, pointed at this instance (its methods raise on an error status)."""
+        self.host.slave.component = self.host.handle.value
+        self.host.slave.callbacks = self.host.callbacks
+        return self.host.slave
+
+    @property
+    def fatal(self) -> bool:
+        return self.host.fatal
+
+    @property
+    def freed(self) -> bool:
+        return self.host.freed
 
     # -- status-returning calls ---------------------------------------------
     def call(self, fname: str, *args) -> int:
-        if self.fatal and fname != "freeInstance":
-            raise AssertionError(f"{self.name}: {fname} called after a fatal status (only free is allowed)")
         try:
-            getattr(self.fmu, fname)(*args)
-            return OK
-        except FMICallException as exc:
-            if exc.status >= FATAL:
-                self.fatal = True
-            return exc.status
+            return self.host.fmpy_call(fname, *args)
+        except AfterFatal:
+            raise AssertionError(f"{self.name}: {fname} called after a fatal status (only free is allowed)") \
+                from None
 
     def setup(self, start: float = 0.0, stop: float | None = None) -> int:
         return self.call("setupExperiment", None, start, stop)
@@ -226,19 +191,20 @@ class Instance:
         return OK
 
     def get(self, names: Sequence[str]) -> list:
-        """Values by name, in order; raises FMICallException on an error status."""
+        """Values by name, in order; raises RuntimeError on an error status."""
         groups = defaultdict(list)
         for i, name in enumerate(names):
             v = self.model.vars[name]
             groups[v.type].append((i, v.valueReference))
         out = [None] * len(names)
+        getters = {"Real": self.host.get_real, "Integer": self.host.get_integer, "Boolean": self.host.get_boolean}
         for kind, items in groups.items():
             try:
-                values = getattr(self.fmu, f"get{kind}")([vr for _, vr in items])
-            except FMICallException as exc:
-                if exc.status >= FATAL:
-                    self.fatal = True
-                raise
+                status, values = getters[kind]([vr for _, vr in items])
+            except AfterFatal:
+                raise AssertionError(f"{self.name}: get after a fatal status (only free is allowed)") from None
+            if status > WARNING:
+                raise RuntimeError(f"{self.name}: fmi2Get{kind} returned status {status}: {self.errors[-3:]}")
             for (i, _), val in zip(items, values):
                 out[i] = bool(val) if kind == "Boolean" else val
         return out
@@ -249,7 +215,7 @@ class Instance:
     # -- log --------------------------------------------------------------
     @property
     def messages(self) -> list[tuple[int, str, str]]:
-        return MESSAGES[self.name]
+        return SINK.of(self.name)
 
     @property
     def errors(self) -> list[str]:
@@ -263,9 +229,7 @@ class Instance:
     def free(self) -> None:
         """fmi2FreeInstance, except after a fatal (then the instance is leaked:
         freeing it corrupts the interpreter, see the module docstring)."""
-        if not self.freed and not self.fatal:
-            self.freed = True
-            self.fmu.freeInstance()
+        self.host.free()
 
     def terminate_and_free(self) -> None:
         if not self.fatal and not self.freed:

@@ -20,11 +20,26 @@ _CACHE: dict[tuple[str, int, int, bool], Any] = {}
 
 
 def fmi_version(p: Path, xml: bytes) -> str:
-    """``"2.0"`` or ``"3.0"`` from a model description's bytes; else :class:`FmuUnreadable`."""
+    """``"2.0"`` or ``"3.0"`` from a model description's bytes, after the co-simulation element and
+    its ``modelIdentifier`` are checked (before fmpy reads anything); else :class:`FmuUnreadable`."""
     try:
         root = ET.fromstring(xml)
     except ET.ParseError as exc:
         raise FmuUnreadable(f"{p}: modelDescription.xml is not well-formed XML ({exc})") from None
+    version = _version(p, root)
+    cs = root.find("CoSimulation")
+    if cs is None:
+        if root.find("ModelExchange") is not None:
+            raise FmuUnreadable(f"{p}: ModelExchange only: co-simulation is required")
+        raise FmuUnreadable(f"{p}: no <CoSimulation> element; co-simulation is required")
+    ident = cs.get("modelIdentifier")
+    if not is_c_identifier(ident):
+        raise FmuUnreadable(f"{p}: modelIdentifier {ident!r} is not a C identifier (letters, digits, '_'); "
+                            f"it names the FMU's own binary, so a path there is refused")
+    return version
+
+
+def _version(p: Path, root: ET.Element) -> str:
     v = root.get("fmiVersion")
     if v is None:
         raise FmuUnreadable(f"{p}: fmiVersion is missing in modelDescription.xml; only FMI 2.0 and 3.0 FMUs "
