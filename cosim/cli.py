@@ -209,21 +209,12 @@ def cmd_list(args) -> int:
 
 def read_fmu_description(path: Path):
     """The model description of the FMU at ``path``; a :class:`UsageError` naming the file if it is none."""
-    import zipfile
-
-    from fmpy import read_model_description
+    from .engine.fmi import FmuUnreadable, read_description
 
     try:
-        with zipfile.ZipFile(path) as z:
-            if "modelDescription.xml" not in z.namelist():
-                raise UsageError(f"{path}: not an FMU: the archive has no modelDescription.xml")
-        return read_model_description(str(path))
-    except zipfile.BadZipFile:
-        raise UsageError(f"{path}: not an FMU: not a zip archive") from None
-    except UsageError:
-        raise
-    except Exception as exc:  # fmpy raises plain Exceptions for malformed descriptions
-        raise UsageError(f"{path}: unreadable model description: {exc}") from None
+        return read_description(path)
+    except FmuUnreadable as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_info(args) -> int:

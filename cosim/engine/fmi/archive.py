@@ -93,7 +93,7 @@ def check_file(path: Union[str, Path]) -> Path:
     except OSError as exc:
         raise FmuUnreadable(f"{p}: cannot be read ({exc}); give the path of a readable .fmu archive") from None
     if not ok:
-        raise FmuUnreadable(f"{p}: not a zip archive, so not an FMU (FMI 2.0.4 §2.3)")
+        raise FmuUnreadable(f"{p}: not an FMU: not a zip archive (FMI 2.0.4 §2.3)")
     return p
 
 
