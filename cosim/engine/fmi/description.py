@@ -93,7 +93,8 @@ def read_description(path: Union[str, Path], validate: bool = True) -> Any:
     try:
         md = read_model_description(str(p), validate=validate)
     except Exception as exc:  # fmpy raises plain Exceptions, KeyErrors and more for malformed descriptions
-        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        text = "; ".join(lines) if lines else type(exc).__name__  # one line: fmpy lists problems per line
         raise FmuUnreadable(f"{p}: modelDescription.xml (FMI {version}) cannot be read: {text}") from None
     if md.coSimulation is None:
         if md.modelExchange is not None:
