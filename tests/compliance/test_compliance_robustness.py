@@ -126,9 +126,8 @@ base.mkdir(parents=True, exist_ok=True)
 fmu = base / Path(ARGS["fmu"]).name
 shutil.copy(ARGS["fmu"], fmu)
 m = Model(fmu, base / "unzipped here")
-uri = None
-if ARGS["raw_uri"]:
-    uri = "file://" + str(m.unzip_dir / "resources")
+# the raw path (the host layer's rule for pythonfmu FMUs) or fmpy's percent-encoded Path.as_uri()
+uri = "file://" + str(m.unzip_dir / "resources") if ARGS["raw_uri"] else (m.unzip_dir / "resources").as_uri()
 i = Instance(m, resource_uri=uri)
 RESULT["instantiated"] = True
 sys.stdout.write("@@INSTANTIATED@@\\n"); sys.stdout.flush()
