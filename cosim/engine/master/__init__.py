@@ -2,30 +2,16 @@
 
 Time is ``t_k = t0 + k*h`` from an integer counter ``k``; ``n = (stop - t0)/h``
 macro-steps are taken.  The master knows FMI, not physics.  Its units:
-:mod:`.plan` (orders, buffers, bounds; no FMU needed), :mod:`.fmi` (every use
-of fmpy's internals: extraction, logger, instances), :mod:`.codegen` (the
-generated loop), :mod:`.recording` (the structured-array recording and
-:class:`Result`), :mod:`.halt` (stopping on request); this module drives them.
-
-Algorithms
-----------
-Jacobi
-    Every step: set all inputs from the outputs at ``t_k``, ``doStep`` all
-    components over ``[t_k, t_k + h]``, get all outputs (now at ``t_{k+1}``).
-Gauss-Seidel
-    Components step one after the other in :func:`execution_order`; each
-    one's inputs are set, just before its ``doStep``, from the outputs as they
-    are at that moment, so outputs already advanced in this macro-step are used.
-
-Why Gauss-Seidel removes a step of delay.  An FMI 2.0 output may not be read
-after its component's inputs were set and before its next ``doStep``; so a
-controller FMU (like the project's) computes its command inside ``doStep``
-from the inputs at ``t_k`` and holds it as output.  Under Jacobi the plant
-integrates ``[t_k, t_k + h]`` with the command read at ``t_k``, which the
-controller computed at ``t_{k-1}``: one step late.  Under Gauss-Seidel with the
-controller first, the controller steps from the plant state at ``t_k``, and the
-plant then integrates ``[t_k, t_k + h]`` with the command of ``t_k``: the
-sample-and-hold loop of a digital controller, without the extra delay.
+:mod:`.schedule` (what one macro-step does, as data: Jacobi and Gauss-Seidel,
+with per-component rates), :mod:`.plan` (orders, buffers, bounds, the
+schedule; no FMU needed), :mod:`.fmi` (every use of fmpy's internals), the two
+executors of the schedule :mod:`.codegen` (generated, fast) and
+:mod:`.execute` (plain; also the typed :class:`~.execute.Failure`),
+:mod:`.observers` (recording, progress, halt), :mod:`.recording` (the
+structured array and :class:`Result`), :mod:`.halt`; this module drives them.
+``docs/architecture.md`` ("The schedule and its observers") defines the
+algorithms; the README ("Master algorithms") says why Gauss-Seidel removes a
+step of delay.
 
 Initialization
 --------------
@@ -78,16 +64,20 @@ from typing import Any, Callable, Union
 
 from ..errors import CosimError, SystemDescriptionError
 from ..io import DirectoryLock, check_writable, write_text
-from ..system import Resolution, System, dump_system, resolve
+from ..system import System, dump_system
 from . import fmi
 from .codegen import generate
+from .execute import Failure, Stopped, drive, interpret
 from .fmi import LoadError, LogSink, extracted_fmu
 from .halt import EXIT_STATUS, Halt, stop_on_signals
-from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order
+from .observers import HaltObserver, Observer, Progress, Recorder
+from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order, resolved
 from .recording import Result
+from .schedule import Op, Schedule
 
 __all__ = ["run", "Result", "CosimError", "execution_order", "initialization_order", "loop_source", "Halt",
-           "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES"]
+           "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES",
+           "Failure", "Stopped", "Observer", "Schedule", "Op", "EXECUTORS"]
 
 log = logging.getLogger(__name__)
 
@@ -95,6 +85,8 @@ log = logging.getLogger(__name__)
 PROGRESS_CHECK_STEPS = 1000
 #: Seconds of wall time between two ``progress`` calls.
 PROGRESS_INTERVAL = 0.5
+#: The executors of the schedule :func:`run` offers.
+EXECUTORS = ("generated", "plain")
 #: Files :func:`run` writes into ``out_dir``.
 OUTPUT_FILES = ("results.csv", "system.toml")
 
@@ -102,20 +94,19 @@ OUTPUT_FILES = ("results.csv", "system.toml")
 class Master:
     """One run: load, initialize, step, tear down (see the module docstring)."""
 
-    def __init__(self, plan: Plan, sink: LogSink, halt: Halt | None = None):
+    def __init__(self, plan: Plan, sink: LogSink, halt: Halt | None = None, executor: str = "generated"):
+        if executor not in EXECUTORS:
+            raise ValueError(f"executor = {executor!r} must be one of {', '.join(EXECUTORS)}")
         self.plan = plan
-        self.res = plan.res
-        self.system = plan.system
         self.sink = sink
         self.halt = halt if halt is not None else Halt()
-        self.units = plan.units
-        self.by_name = plan.by_name
-        self.t0, self.h = plan.t0, plan.h
-        self.rows_done = 0
+        self.executor = executor
         self.steps_done = 0
         self.interrupted: str | None = None
         self.callbacks: dict[bool, Any] = {}
-        self.loop_code = None
+        self.steps_fn = None
+        self.recorder: Recorder | None = None
+        self.observers: list[Observer] = []
 
     # -- FMI helpers (initialization and teardown; not the hot loop)
 
@@ -134,20 +125,20 @@ class Master:
             raise self._fail(u, call, t, fmi.ERROR, "returned fmi2OK but logged an error")
 
     def load(self) -> None:
-        for u in self.units:
+        for u in self.plan.units:
             try:
                 u.inst = fmi.Instance(u.name, u.path, u.md, self.sink, self.callbacks)
             except LoadError as exc:
-                raise self._fail(u, exc.call, self.t0, None, exc.detail) from exc
+                raise self._fail(u, exc.call, self.plan.t0, None, exc.detail) from exc
 
     def _set_parameters(self, u: Unit) -> None:
-        comp = self.system.component(u.name)
+        comp = self.plan.system.component(u.name)
         if not comp.parameters:
             return
         import ctypes
 
         groups: dict[str, list[tuple[int, Any]]] = {}
-        vars_ = self.res.variables[u.name]
+        vars_ = self.plan.res.variables[u.name]
         for pname, value in comp.parameters.items():
             v = vars_[pname]
             groups.setdefault(v.type, []).append((v.valueReference, value))
@@ -162,7 +153,7 @@ class Master:
                 call, val = "fmi2SetBoolean", (c_int * n)(*(1 if i[1] else 0 for i in items))
             else:
                 call, val = "fmi2SetString", (ctypes.c_char_p * n)(*(str(i[1]).encode("utf-8") for i in items))
-            self._call(u, call, self.t0, vr, n, val)
+            self._call(u, call, self.plan.t0, vr, n, val)
 
     def _get(self, u: Unit, bufs: dict, t: float) -> None:
         for b in bufs.values():
@@ -183,76 +174,64 @@ class Master:
                 self._call(u, b.get_name, t, vr, nv, val)
 
     def initialize(self) -> None:
-        t0, stop = self.t0, float(self.system.stop_time)
-        for u in self.units:
+        t0, stop = self.plan.t0, float(self.plan.system.stop_time)
+        for u in self.plan.units:
             self._call(u, "fmi2SetupExperiment", t0, 0, 0.0, t0, 1, stop)
             self._set_parameters(u)
-        for u in self.units:
+        for u in self.plan.units:
             self._call(u, "fmi2EnterInitializationMode", t0)
         for name in self.plan.init_order:
-            u = self.by_name[name]
+            u = self.plan.by_name[name]
             for s in u.sources:
                 self._get(s, s.conn, t0)
             self._set_inputs(u, t0)
             self._call(u, "fmi2ExitInitializationMode", t0)
             u.exited = True
-        for u in self.units:  # get all ...
+        for u in self.plan.units:  # get all ...
             self._get(u, u.conn, t0)
             self._get_rec(u, t0, inputs=False)
-        for u in self.units:  # ... then set all
+        for u in self.plan.units:  # ... then set all
             self._set_inputs(u, t0)
-        for u in self.units:
+        for u in self.plan.units:
             self._get_rec(u, t0, inputs=True)
-        self.loop_code.copy_row(0)
-        self.rows_done = 1
+        for o in self.observers:
+            fail = o.initialized(t0)
+            if fail is not None:
+                self._stop(fail)
 
-    def build_loop(self) -> str:
-        bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.units}
-        self.loop_code = generate(self.plan, bindings, self.halt)
-        return self.loop_code.source
+    def build_loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
+        """The executor of the plan's schedule, and the observers."""
+        bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.plan.units}
+        self.recorder = Recorder(self.plan, bindings)
+        self.observers = [self.recorder, HaltObserver(self.halt)]
+        if progress is not None:
+            self.observers.append(Progress(progress, self.plan.t0, self.plan.h, wall0, PROGRESS_CHECK_STEPS,
+                                           PROGRESS_INTERVAL))
+        flags = [o.flag for o in self.observers if o.flag is not None]
+        if self.executor == "generated":
+            self.steps_fn = generate(self.plan, bindings, flags).steps
+        else:
+            self.steps_fn = interpret(self.plan, bindings, flags)
 
     # -- the loop driver
 
     def loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
-        plan = self.plan
-        m, n = plan.m, plan.n
-        last_row = n // m
-        chunk = max(1, PROGRESS_CHECK_STEPS // m)
-        advance, tail = self.loop_code.advance, self.loop_code.tail
-        t_last = time.perf_counter()
-        r = 1
-        while r <= last_row:
-            r1 = min(r + chunk, last_row + 1)
-            fail = advance(r, r1)
-            if fail is not None:
-                self._stop(fail)
-                return
-            r = r1
-            self.rows_done = r
-            self.steps_done = (r - 1) * m
-            if progress is not None:
-                now = time.perf_counter()
-                if now - t_last >= PROGRESS_INTERVAL:
-                    t_last = now
-                    progress(self.t0 + self.steps_done * self.h, now - wall0)
-        k0 = last_row * m
-        if k0 < n:
-            fail = tail(k0, n)
-            if fail is not None:
-                self._stop(fail)
-                return
+        n = self.plan.n
+        fail = drive(self.steps_fn, self.observers, 0, n)
+        if fail is not None:
+            self._stop(fail)
+            return
         self.steps_done = n
         if progress is not None:
-            progress(self.t0 + n * self.h, time.perf_counter() - wall0)
+            progress(self.plan.t0 + n * self.plan.h, time.perf_counter() - wall0)
 
-    def _stop(self, fail) -> None:
-        k, i, call, st, rows = fail
-        self.rows_done = rows
-        self.steps_done = k
-        if i < 0:  # halted on request
-            self.interrupted = self.halt.reason
+    def _stop(self, outcome: Failure | Stopped) -> None:
+        self.steps_done = outcome.step
+        if isinstance(outcome, Stopped):
+            self.interrupted = outcome.reason
             return
-        raise self._fail(self.units[i], call, self.t0 + k * self.h, st)
+        raise self._fail(self.plan.by_name[outcome.component], outcome.call, outcome.time, outcome.status,
+                         outcome.message)
 
     # -- teardown and result
 
@@ -267,8 +246,8 @@ class Master:
         again, which corrupts the interpreter.
         """
         first: CosimError | None = None
-        fatal = {u.path for u in self.units if u.failed is not None and u.failed >= 4}
-        for u in self.units:
+        fatal = {u.path for u in self.plan.units if u.failed is not None and u.failed >= 4}
+        for u in self.plan.units:
             inst = u.inst
             if inst is None:
                 continue
@@ -283,7 +262,7 @@ class Master:
                 if st is not None and st > 1:
                     u.failed = st
                     if normal and first is None:
-                        first = self._fail(u, "fmi2Terminate", self.t0 + self.steps_done * self.h, st)
+                        first = self._fail(u, "fmi2Terminate", self.plan.t0 + self.steps_done * self.plan.h, st)
             except Exception as exc:  # pragma: no cover - defensive
                 log.warning("%s: teardown failed: %s", u.name, exc)
             u.inst = None
@@ -291,28 +270,22 @@ class Master:
 
     def result(self, wall: float, timings: dict[str, float]) -> Result:
         p = self.plan
-        data = p.recording.rows(self.rows_done, p.t0, p.h, p.m)
-        messages = {u.name: self.sink.of(u.name) for u in self.units}
-        return Result(self.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
+        rows = self.recorder.rows if self.recorder is not None else 0
+        data = p.recording.rows(rows, p.t0, p.h, p.m)
+        messages = {u.name: self.sink.of(u.name) for u in self.plan.units}
+        return Result(p.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
                       interrupted=self.interrupted)
-
-
-def _resolved(system: System) -> Resolution:
-    res = resolve(system)
-    if res.errors:
-        raise SystemDescriptionError(res.errors)
-    return res
 
 
 def loop_source(system: System) -> str:
     """The Python source of the generated stepping loop (for inspection; no FMU is loaded)."""
-    plan = Plan(_resolved(system))
+    plan = Plan(resolved(system))
 
     def inert(*args) -> int:
         return 0
 
     bindings = {u.name: (c_void_p(0), {n: inert for n in fmi.RAW_NAMES}) for u in plan.units}
-    return generate(plan, bindings).source
+    return generate(plan, bindings, [Halt()]).source
 
 
 def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:
@@ -324,7 +297,7 @@ def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:
 
 def run(system: System, out_dir: Union[str, Path, None] = None,
         progress: Callable[[float, float], None] | None = None, *, halt: Halt | None = None,
-        max_steps: int | None = None, max_record_bytes: int | None = None) -> Result:
+        max_steps: int | None = None, max_record_bytes: int | None = None, executor: str = "generated") -> Result:
     """Run a co-simulation.
 
     Parameters
@@ -344,6 +317,9 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         called, the run stops there (``Result.interrupted``).
     max_steps, max_record_bytes
         Bounds (module docstring); None: the environment or the defaults.
+    executor
+        ``"generated"`` (:mod:`.codegen`, the fast one) or ``"plain"``
+        (:func:`.execute.interpret`): the same schedule, the same results to the bit.
 
     Returns
     -------
@@ -359,7 +335,7 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         If an FMU fails; ``.result`` holds the partial result.
     """
     wall0 = time.perf_counter()
-    res = _resolved(system)
+    res = resolved(system)
     plan = Plan(res, max_steps=max_steps, max_record_bytes=max_record_bytes)
     lock = None
     if out_dir is not None:
@@ -368,13 +344,16 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
     try:
         timings: dict[str, float] = {}
         with LogSink() as sink:
-            master = Master(plan, sink, halt)
+            master = Master(plan, sink, halt, executor)
             for w in plan.warnings:
-                log.info("%s", w)
+                if w in plan.loops:
+                    log.warning("%s: %s", system.location, w)
+                else:
+                    log.info("%s", w)
             error: BaseException | None = None
             try:
                 master.load()
-                master.build_loop()
+                master.build_loop(progress, wall0)
                 master.initialize()
                 t1 = time.perf_counter()
                 timings["setup"] = t1 - wall0

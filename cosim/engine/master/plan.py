@@ -15,7 +15,9 @@ all inputs", and a component without inputs never has feedthrough), ``a`` steps
 before ``b`` (``b`` uses what ``a`` just computed from its inputs at ``t_k``);
 otherwise ``y`` is a state or a source signal and ``b`` steps first, so it sees
 ``y(t_k)``.  Ties keep the declaration order; a cycle is broken at the
-component with the fewest unmet predecessors, with a warning.
+component with the fewest unmet predecessors; a cycle of direct feedthrough
+(an algebraic loop) is reported with its connections and the cut in
+:attr:`Plan.loops`, which the master logs as a warning.
 """
 
 from __future__ import annotations
@@ -31,9 +33,10 @@ import numpy as np
 from ..errors import SystemDescriptionError
 from ..system import Resolution, System, resolve
 from .recording import Recording
+from .schedule import BUILDERS
 
 __all__ = ["Plan", "Buffer", "Unit", "execution_order", "initialization_order", "MAX_STEPS",
-           "MAX_RECORD_BYTES", "limits"]
+           "MAX_RECORD_BYTES", "limits", "resolved"]
 
 #: Default bound on the macro-steps of one run (environment ``COSIM_MAX_STEPS``).
 MAX_STEPS = 100_000_000
@@ -117,14 +120,21 @@ class Unit:
 # --------------------------------------------------------------------------- orders
 
 
-def _toposort(nodes: Sequence[str], edges: set[tuple[str, str]], what: str) -> tuple[list[str], list[str]]:
-    preds = {n: set() for n in nodes}
+def _toposort(nodes: Sequence[str], edges: dict[tuple[str, str], list[str]], what: str,
+              feedthrough: set[tuple[str, str]]) -> tuple[list[str], list[str], list[str]]:
+    """Order ``nodes`` by ``edges`` (``(a, b)``: a before b, with the connections behind it).
+
+    Returns the order, the notes on cycles broken without feedthrough, and the
+    warnings on algebraic loops (a cut edge that is a ``feedthrough`` edge).
+    """
+    preds: dict[str, set[str]] = {n: set() for n in nodes}
     for a, b in edges:
         if a != b:
             preds[b].add(a)
     done: list[str] = []
     remaining = list(nodes)
     notes: list[str] = []
+    loops: list[str] = []
     while remaining:
         placed = set(done)
         ready = [n for n in remaining if preds[n] <= placed]
@@ -133,15 +143,32 @@ def _toposort(nodes: Sequence[str], edges: set[tuple[str, str]], what: str) -> t
         else:
             pick = min(remaining, key=lambda n: (len(preds[n] - placed), remaining.index(n)))
             unmet = sorted(preds[pick] - placed)
-            notes.append(f"{what}: algebraic loop among {', '.join(remaining)}; {pick} goes before "
-                         f"{', '.join(unmet)} although it depends on them (declare "
-                         f"ModelStructure/Outputs dependencies, or give system.order)")
+            cut = [c for a in unmet for c in edges[(a, pick)]]
+            algebraic = [(a, pick) for a in unmet if (a, pick) in feedthrough]
+            if algebraic:
+                inside = sorted({c for (a, b), cs in edges.items() if (a, b) in feedthrough
+                                 and a in remaining and b in remaining for c in cs})
+                members = [n for n in remaining if any(c.startswith(n + ".") or f"-> {n}." in c for c in inside)]
+                loops.append(f"{what}: algebraic loop (direct feedthrough) among {', '.join(members)} through "
+                             f"{'; '.join(inside)}; cut at {'; '.join(cut)}: {pick} goes first and uses the "
+                             f"previous value there (declare ModelStructure/Outputs dependencies, or give "
+                             f"system.order)")
+            else:
+                notes.append(f"{what}: cycle among {', '.join(remaining)}; {pick} goes before "
+                             f"{', '.join(unmet)} (cut at {'; '.join(cut)})")
         done.append(pick)
         remaining.remove(pick)
-    return done, notes
+    return done, notes, loops
 
 
-def _resolution(system_or_res: Union[System, Resolution]) -> Resolution:
+def resolved(system_or_res: Union[System, Resolution]) -> Resolution:
+    """``system`` resolved against its FMUs (a Resolution passes through).
+
+    Raises
+    ------
+    SystemDescriptionError
+        With every problem :func:`cosim.engine.system.resolve` found.
+    """
     if isinstance(system_or_res, Resolution):
         return system_or_res
     res = resolve(system_or_res)
@@ -154,27 +181,31 @@ def _has_feedthrough(res: Resolution, comp: str, output: str) -> bool:
     return bool(res.feedthrough(comp).get(output, frozenset()))
 
 
-def _init_order(res: Resolution) -> tuple[list[str], list[str]]:
-    edges = set()
+def _init_order(res: Resolution) -> tuple[list[str], list[str], list[str]]:
+    edges: dict[tuple[str, str], list[str]] = {}
     deps_cache = {c: res.feedthrough(c) for c in res.descriptions}
     for rc in res.connections:
         needed = set().union(*deps_cache[rc.dst].values()) if deps_cache[rc.dst] else set()
         if rc.dst_var.name in needed:
-            edges.add((rc.src, rc.dst))
-    return _toposort(res.system.component_names, edges, "initialization order")
+            edges.setdefault((rc.src, rc.dst), []).append(f"{rc.src}.{rc.src_var.name} -> {rc.dst}.{rc.dst_var.name}")
+    # every edge here is "an output of b depends on this input", so a cycle is an algebraic loop
+    return _toposort(res.system.component_names, edges, "initialization order", set(edges))
 
 
-def _exec_order(res: Resolution) -> tuple[list[str], list[str]]:
+def _exec_order(res: Resolution) -> tuple[list[str], list[str], list[str]]:
     system = res.system
     if system.order is not None:
-        return list(system.order), []
-    edges = set()
+        return list(system.order), [], []
+    edges: dict[tuple[str, str], list[str]] = {}
+    ft: set[tuple[str, str]] = set()
     for rc in res.connections:
+        text = f"{rc.src}.{rc.src_var.name} -> {rc.dst}.{rc.dst_var.name}"
         if _has_feedthrough(res, rc.src, rc.src_var.name):
-            edges.add((rc.src, rc.dst))
+            edges.setdefault((rc.src, rc.dst), []).append(text)
+            ft.add((rc.src, rc.dst))
         else:
-            edges.add((rc.dst, rc.src))
-    return _toposort(system.component_names, edges, "Gauss-Seidel order")
+            edges.setdefault((rc.dst, rc.src), []).append(text)
+    return _toposort(system.component_names, edges, "Gauss-Seidel order", ft)
 
 
 def initialization_order(system: Union[System, Resolution]) -> list[str]:
@@ -184,12 +215,12 @@ def initialization_order(system: Union[System, Resolution]) -> list[str]:
     output of ``b`` depends on ``u``; cycles are broken as in
     :func:`execution_order`.
     """
-    return _init_order(_resolution(system))[0]
+    return _init_order(resolved(system))[0]
 
 
 def execution_order(system: Union[System, Resolution]) -> list[str]:
     """The Gauss-Seidel stepping order: ``system.order``, or derived (module docstring)."""
-    return _exec_order(_resolution(system))[0]
+    return _exec_order(resolved(system))[0]
 
 
 # --------------------------------------------------------------------------- the plan
@@ -223,10 +254,14 @@ class Plan:
         self.units = [Unit(i, c.name, res.fmus[c.name], res.descriptions[c.name])
                       for i, c in enumerate(s.components)]
         self.by_name = {u.name: u for u in self.units}
-        self.order, notes = _exec_order(res) if s.algorithm == "gauss-seidel" else \
-            ([c.name for c in s.components], [])
-        self.init_order, inotes = _init_order(res)
-        self.warnings = list(res.warnings) + notes + inotes
+        names = [c.name for c in s.components]
+        self.order, notes, loops = _exec_order(res) if s.algorithm == "gauss-seidel" else (names, [], [])
+        self.init_order, inotes, iloops = _init_order(res)
+        #: Algebraic loops cut, one message each (the master logs them as warnings).
+        self.loops = loops + iloops
+        self.warnings = list(res.warnings) + notes + inotes + self.loops
+        self.rates = {c.name: s.rate(c) for c in s.components}
+        self.schedule = BUILDERS[s.algorithm](self.order, self.rates)
         self._plan_buffers()
         self._plan_record_buffers()
         self.recording = Recording(res.record, self.units, self.n_rows, _KINDS, bytes_limit, s)

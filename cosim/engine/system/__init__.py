@@ -28,6 +28,7 @@ TOML format (read with :mod:`tomllib`, written by :func:`dump_system`)::
 
     [components.plant]
     fmu = "AuvPlant"              # a bare name: <fmu_dir>/AuvPlant.fmu; else a path relative to this file
+    step = 0.01                   # optional: its own step, an integer multiple of system.step
 
     [components.plant.parameters]
     R0_11 = 0.0                   # dotted names may be quoted ("pose.x" = 1) or dotted (pose.x = 1)
@@ -59,7 +60,7 @@ then the current directory.  (The engine knows no project: the AUV layer
 passes its own FMU directory, :func:`cosim.paths.fmu_dir`.)
 
 Every problem found is reported with its location (file or system name, then
-the TOML key) and collected: :class:`cosim.errors.SystemDescriptionError`
+the TOML key) and collected: :class:`cosim.engine.errors.SystemDescriptionError`
 lists them all at once.
 """
 

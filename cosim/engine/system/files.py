@@ -18,7 +18,7 @@ from .resolve import check_structure
 
 _SYSTEM_KEYS = {"name", "step", "stop_time", "start_time", "algorithm", "order", "fmu_dir"}
 _RECORDING_KEYS = {"interval", "variables"}
-_COMPONENT_KEYS = {"fmu", "parameters"}
+_COMPONENT_KEYS = {"fmu", "parameters", "step"}
 _TOP_KEYS = {"connections", "system", "recording", "components"}
 
 
@@ -180,8 +180,9 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
             if not isinstance(pv, (bool, int, float, str)):
                 problems.append(f"{where}: [components.{cname}.parameters] {pname} must be a number, "
                                 f"boolean or string, not {type(pv).__name__}")
+        cstep = number(ct, "step", label[1:-1], False, None)
         fmu_value: Union[str, Path] = fmu if is_bare_fmu_name(fmu) else (base / fmu).resolve()
-        components.append(Component(cname, fmu_value, params))
+        components.append(Component(cname, fmu_value, params, cstep))
 
     if problems:
         raise SystemDescriptionError(problems)
@@ -225,6 +226,8 @@ def dump_system(system: System) -> str:
     lines.append(f"variables = {_toml_value(list(system.record))}")
     for c in system.components:
         lines += ["", f"[components.{c.name}]", f"fmu = {_toml_value(str(c.fmu))}"]
+        if c.step is not None:
+            lines.append(f"step = {_toml_value(float(c.step))}")
         if c.parameters:
             lines += ["", f"[components.{c.name}.parameters]"]
             lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in c.parameters.items()]
@@ -260,8 +263,10 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
     overrides
         Keys ``"system.<field>"`` (``step``, ``stop_time``, ``start_time``,
         ``algorithm``, ``order``, ``name``, ``fmu_dir``), ``"recording.interval"``,
-        ``"recording.variables"`` or ``"<component>.<parameter>"``.  String values
-        are parsed with :func:`parse_scalar`.
+        ``"recording.variables"``, ``"components.<component>.step"`` (the
+        TOML key ``[components.<component>] step``) or
+        ``"<component>.<parameter>"``.  String values are parsed with
+        :func:`parse_scalar`.
 
     Raises
     ------
@@ -271,6 +276,7 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
     problems: list[str] = []
     fields: dict[str, Any] = {}
     params: dict[str, dict[str, Any]] = {}
+    steps: dict[str, float | None] = {}
     names = system.component_names
     for key, value in overrides.items():
         if isinstance(value, str):
@@ -289,6 +295,17 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
                                 f"{_suggest(rest, _RECORDING_FIELDS)}")
             else:
                 fields[_RECORDING_FIELDS[rest]] = value
+        elif head == "components" and "components" not in names:
+            cname, _, ckey = rest.partition(".")
+            if cname not in names:
+                problems.append(f"override {key!r}: no component {cname!r}{_suggest(cname, names)}")
+            elif ckey != "step":
+                problems.append(f"override {key!r}: only components.{cname}.step can be set this way; a "
+                                f"parameter is --set {cname}.<parameter>=value")
+            elif value is not None and not _is_number(value):
+                problems.append(f"override {key!r}: {value!r} must be a number [s]")
+            else:
+                steps[cname] = None if value is None else float(value)
         elif head in names:
             params.setdefault(head, {})[rest] = value
         else:
@@ -315,9 +332,11 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
             fields[k] = float(fields[k])
     if "fmu_dir" in fields and fields["fmu_dir"] is not None:
         fields["fmu_dir"] = Path(str(fields["fmu_dir"]))
-    if params:
-        fields["components"] = [dataclasses.replace(c, parameters={**c.parameters, **params[c.name]})
-                                if c.name in params else c for c in system.components]
+    if params or steps:
+        fields["components"] = [
+            dataclasses.replace(c, parameters={**c.parameters, **params.get(c.name, {})},
+                                step=steps.get(c.name, c.step))
+            if c.name in params or c.name in steps else c for c in system.components]
     return dataclasses.replace(system, **fields)
 
 

@@ -19,7 +19,7 @@ from ..errors import SystemDescriptionError
 
 Scalar = Union[float, int, bool, str]
 
-#: Master algorithms; see :mod:`cosim.master`.
+#: Master algorithms; see :mod:`cosim.engine.master.schedule`.
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 #: Range of the FMI 2.0 Integer type (``fmi2Integer`` is a C ``int``, 32 bits).
@@ -98,11 +98,17 @@ class Component:
         or a path to an ``.fmu`` file.
     parameters
         Start values of variables with causality ``parameter``, by variable name.
+    step
+        The component's own communication step [s], an integer multiple ``k``
+        of the system step: it steps every ``k`` macro-steps over
+        ``[t, t + k*h]`` and its outputs hold in between (the schedule in
+        ``docs/architecture.md``).  None: the system step.
     """
 
     name: str
     fmu: Union[str, Path]
     parameters: dict[str, Scalar] = field(default_factory=dict)
+    step: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "parameters", dict(self.parameters))
@@ -211,10 +217,10 @@ class System:
     start_time
         Start time t0 [s].
     algorithm
-        ``"gauss-seidel"`` or ``"jacobi"`` (see :mod:`cosim.master`).
+        ``"gauss-seidel"`` or ``"jacobi"`` (see :mod:`cosim.engine.master.schedule`).
     order
         Gauss-Seidel stepping order (all component names, once each); None
-        derives it from the connections (:func:`cosim.master.execution_order`).
+        derives it from the connections (:func:`cosim.engine.master.execution_order`).
     record
         fnmatch patterns on ``"component.variable"`` to record.
     output_interval
@@ -281,6 +287,13 @@ class System:
     def n_steps(self) -> int:
         """Number of macro-steps from start to stop."""
         return int(round((self.stop_time - self.start_time) / self.step))
+
+    def rate(self, component: Component | str) -> int:
+        """Macro-steps per step of ``component`` (1 if its ``step`` is None)."""
+        comp = self.component(component) if isinstance(component, str) else component
+        if comp.step is None:
+            return 1
+        return max(1, int(round(comp.step / self.step)))
 
     @property
     def output_steps(self) -> int:

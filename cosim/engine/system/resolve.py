@@ -76,6 +76,8 @@ def check_structure(system: System) -> list[str]:
                         out.append(f"{loc}: recording.interval = {_fmt(iv)} is not a positive integer multiple of "
                                    f"step = {_fmt(step)}; nearest valid intervals: "
                                    + " and ".join(_fmt(c) for c in cands))
+            for c in system.components:
+                out += _rate_problems(loc, c, step, stop - start)
     if system.algorithm not in ALGORITHMS:
         out.append(f"{loc}: system.algorithm = {system.algorithm!r} is unknown; use one of "
                    + ", ".join(repr(a) for a in ALGORITHMS) + _suggest(str(system.algorithm), ALGORITHMS))
@@ -98,6 +100,28 @@ def check_structure(system: System) -> list[str]:
     if not isinstance(system.record, tuple) or not all(isinstance(r, str) for r in system.record):
         out.append(f"{loc}: recording.variables must be a list of strings")
     return out
+
+
+def _rate_problems(loc: str, c, step: float, span: float) -> list[str]:
+    """A component ``step``: a positive integer multiple of the system step that divides the run."""
+    cs = c.step
+    if cs is None:
+        return []
+    label = f"[components.{c.name}] step"
+    if not _is_number(cs) or not math.isfinite(cs) or cs <= 0:
+        return [f"{loc}: {label} = {cs!r} must be a number > 0 (an integer multiple of system.step)"]
+    m = cs / step
+    k = round(m)
+    if k < 1 or abs(k * step - cs) > MULTIPLE_RTOL * cs:
+        cands = sorted({max(1, math.floor(m)) * step, max(1, math.ceil(m)) * step})
+        return [f"{loc}: {label} = {_fmt(cs)} is not a positive integer multiple of system.step = {_fmt(step)}; "
+                "nearest valid steps: " + " and ".join(_fmt(x) for x in cands)]
+    n = round(span / step)
+    if n % k:
+        return [f"{loc}: {label} = {_fmt(cs)} ({k} system steps) does not divide stop_time - start_time = "
+                f"{_fmt(span)} ({n} steps); make the run a multiple of {_fmt(cs)} s, e.g. stop_time = "
+                f"start_time + {_fmt((n // k + 1) * k * step)}"]
+    return []
 
 
 # --------------------------------------------------------------------------- model descriptions
@@ -549,7 +573,7 @@ def _a(causality: str) -> str:
 def validate(system: System) -> list[str]:
     """Every problem that prevents running ``system``, each with its location.
 
-    An empty list means :func:`cosim.master.run` will not reject the system.
+    An empty list means :func:`cosim.engine.master.run` will not reject the system.
     """
     return resolve(system).errors
 
