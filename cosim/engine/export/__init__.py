@@ -58,6 +58,7 @@ import logging
 from pathlib import Path
 from typing import Union
 
+from ..errors import SystemDescriptionError
 from ..system import System
 from .common import (FMU_MIME, FORMATS, LIBCOSIM_WORKER_THREADS, NS, OSP_FILE, OSP_NS, PARAMETER_SET_MIME, SSD_FILE,
                      copy_sidecars, format_value, sidecars, step_nanoseconds)
@@ -79,6 +80,11 @@ def export_system(system: System, format: str, out_dir: Union[str, Path]) -> lis
     """Export a loaded system; return the files written (the main one first)."""
     if format not in FORMATS:
         raise ValueError(f"unknown export format {format!r}; use one of {', '.join(FORMATS)}")
+    rated = [c.name for c in system.components if c.step is not None]
+    if rated:
+        # refused rather than exported at the system step, which would give other results
+        raise SystemDescriptionError([f"{system.location}: [components.{rated[0]}] step: per-component steps "
+                                      f"are not exported yet ({', '.join(rated)}); remove them to export"])
     if system.algorithm == "gauss-seidel" and format in ("ssp", "osp"):
         log.warning("%s: the scenario uses Gauss-Seidel; libcosim's fixedStep algorithm is Jacobi (one more step "
                     "of delay in the loop). Its results equal our master's with algorithm = 'jacobi'.",
