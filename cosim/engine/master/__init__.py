@@ -67,7 +67,7 @@ from ..io import DirectoryLock, check_writable, write_text
 from ..system import System, dump_system
 from . import fmi
 from .codegen import generate
-from .execute import Failure, Stopped, drive, interpret
+from .execute import Failure, Stopped, interpret
 from .fmi import LoadError, LogSink, extracted_fmu
 from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .observers import HaltObserver, Observer, Progress, Recorder
@@ -104,7 +104,7 @@ class Master:
         self.steps_done = 0
         self.interrupted: str | None = None
         self.callbacks: dict[bool, Any] = {}
-        self.steps_fn = None
+        self.run_fn = None
         self.recorder: Recorder | None = None
         self.observers: list[Observer] = []
 
@@ -207,17 +207,16 @@ class Master:
         if progress is not None:
             self.observers.append(Progress(progress, self.plan.t0, self.plan.h, wall0, PROGRESS_CHECK_STEPS,
                                            PROGRESS_INTERVAL))
-        flags = [o.flag for o in self.observers if o.flag is not None]
         if self.executor == "generated":
-            self.steps_fn = generate(self.plan, bindings, flags).steps
+            self.run_fn = generate(self.plan, bindings, self.observers).run
         else:
-            self.steps_fn = interpret(self.plan, bindings, flags)
+            self.run_fn = interpret(self.plan, bindings, self.observers)
 
     # -- the loop driver
 
     def loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
         n = self.plan.n
-        fail = drive(self.steps_fn, self.observers, 0, n)
+        fail = self.run_fn(0, n)
         if fail is not None:
             self._stop(fail)
             return
@@ -285,7 +284,7 @@ def loop_source(system: System) -> str:
         return 0
 
     bindings = {u.name: (c_void_p(0), {n: inert for n in fmi.RAW_NAMES}) for u in plan.units}
-    return generate(plan, bindings, [Halt()]).source
+    return generate(plan, bindings, [Recorder(plan, bindings), HaltObserver(Halt())]).source
 
 
 def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:

@@ -42,22 +42,24 @@ class Loop:
 
     Attributes
     ----------
-    steps
-        ``steps(k0, k1)``: macro-steps ``k0 .. k1 - 1``; None when done, else a
-        :class:`~.execute.Failure` or :class:`~.execute.Stopped`.
+    run
+        ``run(k0, k1)``: macro-steps ``k0 .. k1 - 1`` with the observers called
+        when due; None when done, else a :class:`~.execute.Failure` or
+        :class:`~.execute.Stopped`.
     source
         The generated Python source.
     """
 
-    def __init__(self, steps: Steps, source: str):
-        self.steps, self.source = steps, source
+    def __init__(self, run: Steps, source: str):
+        self.run, self.source = run, source
 
 
-def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
-    """Generate and compile the executor of ``plan.schedule`` with ``bindings``.
+def generate(plan, bindings: Bindings, observers: Sequence[Any] = ()) -> Loop:
+    """Generate and compile the executor of ``plan.schedule`` with ``bindings`` and ``observers``.
 
-    ``flags`` (objects with a ``reason``, e.g. a :class:`~.halt.Halt`) are
-    looked at before every macro-step.
+    The observers' flags are looked at before every macro-step; an observer
+    with an ``inline(name)`` method (the recorder) has its lines inlined at its
+    due steps, the others are called.
     """
     name = _Names()
     ns = name.ns
@@ -90,6 +92,7 @@ def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
                     check(u, "fmi2DoStep")]
         return calls(u, get_buffers(plan, u), "get")
 
+    flags = [o.flag for o in observers if o.flag is not None]
     step = [f"if {name(f, 'FLAG')}.reason: return Stopped(k, {name(f, 'FLAG')}.reason)" for f in flags]
     step.append("tv.value = t0 + k * h")
     groups: list[tuple[tuple[int, int], list[str]]] = []  # consecutive ops due together share one test
@@ -107,16 +110,39 @@ def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
             step.append(f"if k % {every} == {phase}:")
             step += ["    " + ln for ln in lines]
 
+    # after the steps up to e: the observers due there (e is a multiple of the smallest interval, or k1)
+    due = [o for o in observers if o.interval > 0]
+    after: list[str] = []
+    for o in due:
+        if hasattr(o, "inline"):
+            lines = o.inline(name)
+        else:
+            x = name(o.step_complete, "O")
+            lines = [f"x = {x}(e)",
+                     "if x is not None: return x if isinstance(x, (Failure, Stopped)) else Stopped(e, str(x))"]
+        if o.interval == 1:
+            after += lines
+        else:
+            after.append(f"if e % {o.interval} == 0:")
+            after += ["    " + ln for ln in lines]
+    seg = min((o.interval for o in due), default=0)
+
     def block(lines: list[str], indent: int) -> str:
         pad = " " * indent
         return "".join(pad + ln + "\n" for ln in lines) if lines else pad + "pass\n"
 
     src = "def _factory(ns):\n"
     src += "".join(f"    {k} = ns[{k!r}]\n" for k in ns)
-    src += "    def steps(k0, k1):\n"
-    src += "        for k in range(k0, k1):\n" + block(step, 12)
+    src += "    def run(k0, k1):\n"
+    src += "        k = k0\n"
+    src += "        while k < k1:\n"
+    src += (f"            e = (k // {seg} + 1) * {seg}\n            if e > k1: e = k1\n" if seg
+            else "            e = k1\n")
+    src += "            for k in range(k, e):\n" + block(step, 16)
+    src += "            k = e\n"
+    src += block(after, 12) if after else ""
     src += "        return None\n"
-    src += "    return steps\n"
+    src += "    return run\n"
     glb: dict[str, Any] = {}
     exec(compile(src, f"<cosim loop {plan.system.name}>", "exec"), glb)
     return Loop(glb["_factory"](ns), src)

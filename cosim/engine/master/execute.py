@@ -52,12 +52,13 @@ def get_buffers(plan, u) -> list:
 
 
 def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[..., int]]]],
-              flags: Sequence[Any] = ()) -> Steps:
-    """The plain executor: ``plan.schedule`` read op by op, with the FMI functions of ``bindings``.
+              observers: Sequence[Any] = ()) -> Steps:
+    """The plain executor: ``plan.schedule`` read op by op, with the FMI functions of
+    ``bindings``, the observers called by :func:`drive`.
 
-    ``flags`` are objects with a ``reason`` (a :class:`~.halt.Halt`), looked at
-    before every macro-step.
+    Returns ``run(k0, k1)``, as :func:`.codegen.generate` does.
     """
+    flags = [o.flag for o in observers if o.flag is not None]
     t0, h = plan.t0, plan.h
     tv, yes = c_double(t0), c_int(1)
     hv = {u.name: c_double(plan.rates[u.name] * h) for u in plan.units}
@@ -94,7 +95,7 @@ def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[...,
                             return fail(u, b.get_name, k, st)
         return None
 
-    return steps
+    return lambda k0, k1: drive(steps, observers, k0, k1)
 
 
 def drive(steps: Steps, observers: Sequence[Any], k0: int, k1: int) -> Outcome:

@@ -68,6 +68,24 @@ class Recorder(Observer):
         for sl, src in self.bool_copies:
             brow[sl] = src
 
+    def inline(self, name: Callable[[Any, str], str]) -> list[str]:
+        """:meth:`step_complete` as lines for the generated loop (``e``: the steps done),
+        with ``name(obj, prefix)`` binding each object to a local name."""
+        out = []
+        for comp, call, f, ptr, b in self.reads:
+            out += [f"st = {name(f, 'F')}({name(ptr, 'P')}, {name(b.vr, 'VR')}, {name(b.nv, 'N')}, "
+                    f"{name(b.val, 'V')})",
+                    f"if st > 1: return Failure({comp!r}, {call!r}, t0 + e * h, st, '', e)"]
+        out.append(f"r = e // {self.interval}")
+        if self.row_copies:
+            out.append(f"row = {name(self.raw, 'RAW')}[r]")
+            out += [f"row[{name(sl, 'SL')}] = {name(src, 'RS')}" for sl, src in self.row_copies]
+        if self.bool_copies:
+            out.append(f"brow = {name(self.bstage, 'BST')}[r]")
+            out += [f"brow[{name(sl, 'SL')}] = {name(src, 'RS')}" for sl, src in self.bool_copies]
+        out.append(f"{name(self, 'REC')}.rows = r + 1")
+        return out
+
     def initialized(self, t: float) -> None:
         self.copy_row(0)
         self.rows = 1
