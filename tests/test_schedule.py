@@ -18,7 +18,7 @@ from cosim.engine.master.schedule import Op, gauss_seidel, jacobi
 from cosim.engine.system import apply_overrides, dump_system, load_system
 from cosim.scenarios import DIR as SCENARIOS
 
-from test_master import A, COLUMNS, K, LOOP, OFFSET, OMEGA, X0, columns, toy_system
+from test_master import A, COLUMNS, K, OFFSET, OMEGA, X0, columns, toy_system
 
 # --------------------------------------------------------------------------- builders
 

@@ -62,7 +62,7 @@ from ctypes import c_double, c_int, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Union
 
-from ..errors import CosimError, SystemDescriptionError
+from ..errors import CosimError
 from ..io import DirectoryLock, check_writable, write_text
 from ..system import System, dump_system
 from . import fmi

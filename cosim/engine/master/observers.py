@@ -27,6 +27,10 @@ class Observer:
         None, or an object with a ``reason`` that the executors look at before
         every macro-step (cheaper than a call per step); a true ``reason``
         stops the run there.
+
+    An observer may also offer ``inline(name)``: :meth:`step_complete` as
+    source lines, which the generated loop inlines instead of the call
+    (:class:`Recorder` does).
     """
 
     interval: int = 0
