@@ -17,6 +17,7 @@ from cosim import Component, CosimError, System, SystemDescriptionError, run
 from cosim.engine.master.schedule import Op, gauss_seidel, jacobi
 from cosim.engine.system import apply_overrides, dump_system, load_system
 from cosim.scenarios import DIR as SCENARIOS
+from cosim.scenarios import names as scenario_names
 
 from test_master import A, COLUMNS, K, OFFSET, OMEGA, X0, columns, toy_system
 
@@ -159,14 +160,12 @@ def test_plain_executor_reports_a_failure_like_the_generated_one(toy_fmu_dir):
 # --------------------------------------------------------------------------- the scenarios, to the bit
 
 
-@pytest.mark.parametrize("scenario, sets", [
-    ("paper", {}),
-    ("remus100", {}),
-    ("remus100-fins", {}),
+@pytest.mark.parametrize("scenario, sets", [(name, {}) for name in scenario_names()] + [
     ("paper", {"components.disturbance.step": 0.01, "components.reference.step": 0.01,
                "recording.interval": 0.001}),
 ])
 def test_both_executors_agree_to_the_bit_on_the_scenarios(fmu_dir, scenario, sets):
+    assert {"paper", "remus100", "remus100-fins"} <= set(scenario_names())
     s = load_system(SCENARIOS / f"{scenario}.toml", {"system.stop_time": 2.0, **sets}, fmu_dir=fmu_dir)
     fast, plain = run(s), run(s, executor="plain")
     assert fast.steps == plain.steps == s.n_steps
