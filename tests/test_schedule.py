@@ -136,7 +136,8 @@ def test_multi_rate_toy_matches_its_definition_and_both_executors_agree(toy_fmu_
     # a slow source's output holds between its steps
     if rates["src"] > 1:
         y = fast.column("src.y")
-        assert_array_equal(y[1:5], y[0]) and y[5] != y[0]
+        assert_array_equal(y[1:5], y[0])
+        assert y[5] != y[0]
 
 
 def test_single_rate_plain_executor_equals_the_generated_one_with_an_interval(toy_fmu_dir):
