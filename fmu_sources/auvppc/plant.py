@@ -25,9 +25,9 @@ delta_x, delta_y, delta_z)`` in N, N.m and m/s.  Parameter tuple ``par``
 
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
+from . import integrate
 from .so3 import quat_to_rot, rot_to_quat
 
 N_STATE = 13
@@ -72,46 +72,17 @@ def rhs(t: float, x: Sequence[float], U: Sequence[float], par: Sequence[float]) 
     )
 
 
-def _axpy(x: Sequence[float], k: Sequence[float], h: float) -> tuple[float, ...]:
-    """x + h k for 13-vectors, unrolled (three times faster than a zip loop)."""
-    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12 = x
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = k
-    return (x0 + h * k0, x1 + h * k1, x2 + h * k2, x3 + h * k3, x4 + h * k4, x5 + h * k5, x6 + h * k6,
-            x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11, x12 + h * k12)
-
-
-def rk4_step(t: float, x: Sequence[float], U: Sequence[float], par: Sequence[float],
-             h: float) -> tuple[float, ...]:
-    """One classical RK4 step of :func:`rhs` with ``U`` held, then the
-    quaternion renormalized (a projection back onto the unit sphere)."""
-    hh = 0.5 * h
-    k1 = rhs(t, x, U, par)
-    k2 = rhs(t + hh, _axpy(x, k1, hh), U, par)
-    k3 = rhs(t + hh, _axpy(x, k2, hh), U, par)
-    k4 = rhs(t + h, _axpy(x, k3, h), U, par)
-    y = _axpy(x, [a + 2.0 * (b + c) + d for a, b, c, d in zip(k1, k2, k3, k4)], h / 6.0)
-    q0, q1, q2, q3 = y[3], y[4], y[5], y[6]
-    n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    return y[:3] + (q0 * n, q1 * n, q2 * n, q3 * n) + y[7:]
-
-
-def substeps(h: float, h_int: float) -> int:
-    """Number of equal RK4 substeps of at most ``h_int`` that cover ``h``.
-
-    A relative slack of 1e-9 keeps h = h_int (up to rounding) one substep.
-    """
-    return max(1, int(math.ceil(h / h_int * (1.0 - 1e-9))))
+#: One classical RK4 step of :func:`rhs` with ``U`` held, then the quaternion
+#: renormalized (a projection back onto the unit sphere): ``rk4_step(t, x, U, par, h)``.
+rk4_step = integrate.rk4_unit_quaternion(rhs, N_STATE)
+substeps = integrate.substeps
 
 
 def advance(t: float, x: Sequence[float], U: Sequence[float], par: Sequence[float],
             h: float, h_int: float) -> tuple[float, ...]:
     """Integrate ``[t, t + h]`` with equal RK4 substeps of at most ``h_int``,
     landing exactly on ``t + h``; ``U`` is held constant (zero-order hold)."""
-    n = substeps(h, h_int)
-    dt = h / n
-    for i in range(n):
-        x = rk4_step(t + i * dt, x, U, par, dt)
-    return x
+    return integrate.advance(rk4_step, t, x, U, par, h, h_int)
 
 
 def initial_state(pos: Sequence[float], R: Sequence[float], nu: Sequence[float]) -> tuple[float, ...]:
