@@ -13,15 +13,15 @@ substeps of ``h_int`` (about 1.2 s of pure-Python RK4 here) is refused with
 
 from auvppc import paper, plant, so3
 from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215, VehicleParams
+from auvppc_fmi import PlantSlave as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 from auvppc_fmi import V, span, value_references
-from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 _MASS_UNITS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
 _DAMP_UNITS = ("kg/s", "kg/s", "kg/s", "kg.m2/s", "kg.m2/s", "kg.m2/s")
 _AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _R0 = paper.R0  # yaw +90 deg: a proper R close to the paper's
 #: Most RK4 substeps one doStep may take (our choice: about 1.2 s of RK4 at 12 us each).
-MAX_SUBSTEPS = 100_000
+MAX_SUBSTEPS = Fmi2Slave.MAX_SUBSTEPS
 
 VARIABLES = (
     V("tau.X", "Real", "input", "N", "control force along the surge axis n", 0.0),
@@ -76,13 +76,10 @@ class AuvPlant(Fmi2Slave):
     """6-DOF underactuated torpedo AUV, eqs. (3)-(10), actuated in surge, pitch and yaw."""
 
     VARIABLES = VARIABLES
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self._x = None
-        self._par = None
-        self._h_int = 0.001
-        self._h_max = MAX_SUBSTEPS * 0.001
+    H_INT = 0.001
+    STEP_COST = "about 1.2 s of computation"
+    _advance = staticmethod(plant.advance)
+    _substeps = staticmethod(plant.substeps)
 
     def _init_outputs(self):
         v = self._v
@@ -95,8 +92,7 @@ class AuvPlant(Fmi2Slave):
         if euler:
             v[_EULER] = so3.rot_to_euler_zyx(y[3:12])
 
-    def _outputs_from_state(self):
-        x = self._x
+    def _outputs_from_state(self, x):
         R = plant.rotation(x)
         self._v[_OUT] = (x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
 
@@ -113,29 +109,9 @@ class AuvPlant(Fmi2Slave):
             problems.append(f"h_int = {h_int!r} s must be > 0 (the largest RK4 substep)")
         if problems:
             return problems
-        self._par = VehicleParams(**p).as_tuple()
-        self._h_int = float(h_int)
-        self._h_max = MAX_SUBSTEPS * self._h_int
-        self._x = plant.initial_state(v[_P0], R0, v[_NU0])
-        self._outputs_from_state()
+        self._set_plant(plant.initial_state(v[_P0], R0, v[_NU0]), VehicleParams(**p).as_tuple(), h_int)
+        self._outputs_from_state(self._x)
         return []
 
-    def _step_model(self, t, h):
-        if h > self._h_max and self._refuse_costly_step(h, self._h_int, plant.substeps, MAX_SUBSTEPS,
-                                                        "about 1.2 s of computation"):
-            return False
-        x = plant.advance(t, self._x, self._v[_IN], self._par, h, self._h_int)
-        if not self._finite_state(x, t, h, _IN):
-            return False
-        self._x = x
-        self._outputs_from_state()
-        return True
-
-    def _hidden_state(self):
-        return {"x": self._x, "par": self._par, "h_int": self._h_int}
-
-    def _restore_hidden(self, s):
-        self._x = None if s["x"] is None else tuple(s["x"])
-        self._par = None if s["par"] is None else tuple(s["par"])
-        self._h_int = s["h_int"]
-        self._h_max = MAX_SUBSTEPS * self._h_int
+# the core's input vector U is the Real inputs, in table order (what PlantSlave passes to advance)
+assert AuvPlant._in_slice == _IN, "AuvPlant: the Real inputs must be exactly U of auvppc.plant, in order"

@@ -16,12 +16,10 @@ state is saved with the FMU state.
 Bad input: non-finite inputs and a wrong call sequence are refused by the
 template (``fmi2Discard`` with a message); impossible parameters or an
 initial ``pose.R*`` that is not a rotation fail ``exitInitializationMode``
-(``fmi2Fatal`` with the message); a step whose wrench would not be finite
-(inputs of absurd size) is discarded with an error and leaves the state as
-it was.
+(an error message, then the error state); a step whose outputs (the
+template checks them) or state would not be finite (inputs of absurd size)
+is discarded with an error and leaves the state as it was.
 """
-
-import math
 
 from auvppc.lospid import LosPidLaw, LosPidParams, closed_loop_problems
 from auvppc_fmi import V
@@ -104,6 +102,7 @@ class LosPidController(Fmi2Slave):
         super().__init__(**kwargs)
         self._law = None
         self._s = None
+        self._s_next = None
 
     def _evaluate(self, t):
         v = self._v
@@ -118,9 +117,7 @@ class LosPidController(Fmi2Slave):
 
     def _refresh_outputs(self):
         # outputs read after a set: the law on the new inputs at the current time, nothing advances
-        out = self._evaluate(self._t)
-        if _all_finite(out[0]):
-            self._write(out)
+        self._write(self._evaluate(self._t))
 
     def _init_outputs(self):
         try:
@@ -139,21 +136,23 @@ class LosPidController(Fmi2Slave):
             return problems
         self._law = LosPidLaw(P)
         self._s = self._law.initial_state(self._t, self._v[15:18])
-        out = self._evaluate(self._t)
-        if not _all_finite(out[0]):
-            return [f"the wrench at t = {self._t!r} s is not finite ({out[0]!r}); check the initial inputs"]
-        self._write(out)
+        self._write(self._evaluate(self._t))
         return []
 
     def _step_model(self, t, h):
         out = self._evaluate(t)
-        if not _all_finite(out[0]):
-            self._error(f"doStep({t!r}, {h!r}): the wrench {out[0]!r} is not finite (inputs too large?); "
-                        f"step refused, state unchanged")
+        s = self._law.advance(self._s, out, h)
+        total = sum(s)
+        if not (total - total == 0.0):
+            self._error(f"doStep({t!r}, {h!r}) refused: the filter and integrator state would not be finite "
+                        f"({s!r}) for the finite {self._largest_inputs()}; inputs must be of a physical magnitude")
             return False
-        self._s = self._law.advance(self._s, out, h)
+        self._s_next = s
         self._write(out)
         return True
+
+    def _commit_step(self):
+        self._s = self._s_next
 
     def _hidden_state(self):
         return {"s": self._s, "params": None if self._law is None else self.params(_PARAM_NAMES)}
@@ -162,6 +161,3 @@ class LosPidController(Fmi2Slave):
         self._s = s["s"]
         self._law = None if s["params"] is None else LosPidLaw(LosPidParams(**s["params"]))
 
-
-def _all_finite(xs) -> bool:
-    return all(math.isfinite(x) for x in xs)

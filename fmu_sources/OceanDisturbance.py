@@ -92,6 +92,8 @@ class OceanDisturbance(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
+        # the drift advances here, not in a commit: were the template to refuse the outputs (only
+        # parameters of absurd size can make them non-finite), the drift would stay advanced
         self._drift.advance(h)
         self._write(t + h)
         return True

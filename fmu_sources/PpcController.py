@@ -23,7 +23,8 @@ controller runs and returns the paper's t = 0 wrench.  A connected run sets
 the inputs before ``fmi2ExitInitializationMode``, so they change nothing there.
 
 A finite but absurd input (``pose.x = 1e300``) that makes an output
-non-finite is refused: ``fmi2Discard`` with a message naming the inputs.
+non-finite is refused by the template: ``fmi2Discard`` with a message naming
+the outputs and the inputs.
 """
 
 from auvppc import paper
@@ -90,8 +91,6 @@ _POSE = span(VARIABLES, ["pose.x", "pose.y", "pose.z"])
 _ROT = span(VARIABLES, [f"pose.{n}" for n in _R_NAMES])
 _UQR = span(VARIABLES, ["nu.u", "nu.q", "nu.r"])
 _REF = span(VARIABLES, ["ref.x", "ref.y", "ref.z"])
-_INPUTS = span(VARIABLES, ["pose.x", "pose.y", "pose.z", *(f"pose.{n}" for n in _R_NAMES), "nu.u", "nu.q", "nu.r",
-                           "ref.x", "ref.y", "ref.z"])
 #: the law's outputs in the order of PpcLaw.evaluate: tau, err, cmd, xi, rho
 _LAW_OUT = span(VARIABLES, ["tau.X", "tau.M", "tau.N", "err.e_d", "err.e_o", "err.e_t", "cmd.u_d", "cmd.q_d",
                             "cmd.r_d", *(f"xi.{c}" for c in CHANNELS), *(f"rho.{c}" for c in CHANNELS)])
@@ -118,6 +117,7 @@ class PpcController(Fmi2Slave):
         self._law = None
         self._strict = False
         self._mon = FunnelMonitor()
+        self._pending = None
         v = self._v
         v[_FIRST_T] = NO_EXIT_TIME
         v[_FIRST_CH] = NO_EXIT_CHANNEL
@@ -127,18 +127,6 @@ class PpcController(Fmi2Slave):
         v = self._v
         return self._law.evaluate(t - self._t_start, v[_X], v[_Y], v[_Z], v[_ROT], v[_U], v[_Q], v[_R],
                                   v[_XD], v[_YD], v[_ZD])
-
-    def _non_finite(self, out) -> str | None:
-        """None if every output of the law is finite, else the refusal text."""
-        tau, err, cmd, xi, rho, _ = out
-        s = sum(tau) + sum(err) + sum(cmd) + sum(xi) + sum(rho)
-        if s - s == 0.0:
-            return None
-        names = [spec.name for spec in VARIABLES[_LAW_OUT]]
-        bad = [f"{n} = {x!r}" for n, x in zip(names, tau + err + cmd + xi + rho) if not (x - x == 0.0)]
-        inputs = ", ".join(f"{spec.name} = {x!r}" for spec, x in zip(VARIABLES[_INPUTS], self._v[_INPUTS]))
-        return (f"the law gives non-finite outputs ({', '.join(bad)}) for the finite inputs {inputs}; "
-                f"inputs must be of a physical magnitude (positions and distances far below 1e150 m)")
 
     def _write(self, out, track: bool = True):
         """Write the law's outputs; ``track`` also updates the running peaks."""
@@ -156,12 +144,7 @@ class PpcController(Fmi2Slave):
 
     def _refresh_outputs(self):
         # outputs read after a set: the law on the new inputs at the current time, no bookkeeping
-        out = self._evaluate(self._t)
-        bad = self._non_finite(out)
-        if bad:
-            self._error(f"outputs not recomputed: {bad}; they keep the values of the last communication point")
-            return
-        self._write(out, track=False)
+        self._write(self._evaluate(self._t), track=False)
 
     def _init_outputs(self):
         try:
@@ -169,9 +152,7 @@ class PpcController(Fmi2Slave):
             if not P.problems():
                 self._law = PpcLaw(P)
                 self._mon = FunnelMonitor()
-                out = self._evaluate(self._t)
-                if self._non_finite(out) is None:
-                    self._write(out)
+                self._write(self._evaluate(self._t))
         except Exception:
             pass  # provisional outputs only; exitInitializationMode reports problems
 
@@ -181,44 +162,41 @@ class PpcController(Fmi2Slave):
         problems = admissibility_problems(P, v[_POSE], v[_ROT], v[_UQR], v[_REF])
         if problems:
             return problems
-        law = PpcLaw(P)
-        self._law = law
-        out = self._evaluate(self._t)
-        bad = self._non_finite(out)
-        if bad:
-            return [bad]
+        self._law = PpcLaw(P)
         self._strict = bool(v[_STRICT])
         self._mon = FunnelMonitor()
-        self._write(out)
+        self._write(self._evaluate(self._t))
         return []
 
     def _step_model(self, t, h):
-        out = self._evaluate(t)
-        tau, err, cmd, xi, rho, violated = out
-        s = sum(tau) + sum(err) + sum(cmd) + sum(xi) + sum(rho)
-        if not (s - s == 0.0):
-            self._error(self._non_finite(out))
+        tau, err, cmd, xi, rho, violated = self._evaluate(t)
+        if violated and self._strict:
+            self._error(f"funnel exit at t = {t!r} s: {_detail(xi, violated)} >= 1 (strict = true); "
+                        f"widen the performance functions, lower the step size or set strict = false")
             return False
-        if violated:
-            mon = self._mon
-            detail = ", ".join(f"|xi_{c}| = {abs(xi[CHANNELS.index(c)]):.4g}" for c in violated)
-            if self._strict:
-                self._error(f"funnel exit at t = {t!r} s: {detail} >= 1 (strict = true); "
-                            f"widen the performance functions, lower the step size or set strict = false")
-                return False
-            if mon.update(t, xi, violated) > 0:
-                self.log(f"{self.modelName} '{self.instance_name}': funnel exit #{mon.violations} at "
-                         f"t = {t!r} s: {detail} >= 1; xi saturated at +-(1 - 1e-3) until it re-enters",
-                         Fmi2Status.warning)
-            self._write(out, track=False)
-            self._v[_PEAKS] = mon.peaks
-            return True
-        if self._mon.update(t, xi, violated) < 0:
+        v = self._v
+        v[_LAW_OUT] = tau + err + cmd + xi + rho
+        v[_OK] = not violated
+        self._pending = (t, xi, violated)
+        return True
+
+    def _commit_step(self):
+        # the funnel bookkeeping, once the template has accepted the law's outputs
+        t, xi, violated = self._pending
+        mon = self._mon
+        change = mon.update(t, xi, violated)
+        if change > 0:
+            self.log(f"{self.modelName} '{self.instance_name}': funnel exit #{mon.violations} at "
+                     f"t = {t!r} s: {_detail(xi, violated)} >= 1; xi saturated at +-(1 - 1e-3) until it re-enters",
+                     Fmi2Status.warning)
+        elif change < 0:
             self.log(f"{self.modelName} '{self.instance_name}': back inside the funnel at t = {t!r} s",
                      Fmi2Status.ok)
-        self._write(out, track=False)
-        self._v[_PEAKS] = self._mon.peaks
-        return True
+        v = self._v
+        v[_PEAKS] = mon.peaks
+        v[_VIOLATIONS] = mon.violations
+        v[_FIRST_T] = mon.first_exit_time
+        v[_FIRST_CH] = mon.first_exit_channel
 
     def _hidden_state(self):
         return {"monitor": self._mon.get_state(), "strict": self._strict,
@@ -230,3 +208,8 @@ class PpcController(Fmi2Slave):
         self._mon = mon
         self._strict = s["strict"]
         self._law = None if s["params"] is None else PpcLaw(PpcParams(**s["params"]))
+
+
+def _detail(xi, violated) -> str:
+    """``|xi_c| = ...`` of the channels outside their funnel."""
+    return ", ".join(f"|xi_{c}| = {abs(xi[CHANNELS.index(c)]):.4g}" for c in violated)

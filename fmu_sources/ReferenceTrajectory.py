@@ -66,12 +66,7 @@ class ReferenceTrajectory(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
-        p = self._traj(t + h)
-        s = p[0] + p[1] + p[2]
-        if not (s - s == 0.0):
-            self._error(f"p_d({t + h!r}) = {p!r} is not finite; use physical trajectory parameters")
-            return False
-        self._v[_REF] = p
+        self._v[_REF] = self._traj(t + h)   # the template refuses the step if p_d is not finite
         return True
 
     def _restore_hidden(self, s):

@@ -24,12 +24,12 @@ that is a step of at most 1000 s.
 from auvppc import remus100 as core
 from auvppc import so3
 from auvppc.remus100 import REMUS100, Remus100Params
+from auvppc_fmi import PlantSlave as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 from auvppc_fmi import V
-from auvppc_fmi import AuvFmuBase as Fmi2Slave  # the pythonfmu loader looks for "(Fmi2Slave)"
 
 # Units the shared template does not list yet (FMI 2.0 spec example for rpm).
 
-MAX_SUBSTEPS = 100_000
+MAX_SUBSTEPS = Fmi2Slave.MAX_SUBSTEPS
 _AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _R0 = (0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # yaw +90 deg, as AuvPlant
 
@@ -119,16 +119,16 @@ class Remus100Plant(Fmi2Slave):
     """REMUS 100 AUV (Fossen 2021) with propeller, rudder, stern planes and actuator lags."""
 
     VARIABLES = VARIABLES
+    H_INT = 0.01
+    STEP_COST = "about 4 s of computation"
+    _advance = staticmethod(core.advance)
+    _substeps = staticmethod(core.substeps)
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self._x = None
-        self._par = None
-        self._c = None
-        self._h_int = 0.01
+    def _compiled(self, par):
+        return Remus100Params(**par).compile()
 
-    def _outputs_from_state(self):
-        x, c, v = self._x, self._c, self._v
+    def _outputs_from_state(self, x):
+        c, v = self._arg, self._v
         U = v[0:_N_IN]
         R = core.rotation(x)
         ur, vr, wr = core.relative_velocity(x, U)
@@ -167,8 +167,8 @@ class Remus100Plant(Fmi2Slave):
         try:
             problems, x, p = self._build()
             if not problems:
-                self._x, self._par, self._c = x, p, Remus100Params(**p).compile()
-                self._outputs_from_state()
+                self._set_plant(x, p, self._v[self.vr("h_int")])
+                self._outputs_from_state(self._x)
                 return
         except Exception:
             pass  # provisional outputs only; exitInitializationMode reports problems
@@ -184,28 +184,9 @@ class Remus100Plant(Fmi2Slave):
         problems, x, p = self._build()
         if problems:
             return problems
-        self._x, self._par = x, p
-        self._c = Remus100Params(**p).compile()
-        self._h_int = float(self._v[self.vr("h_int")])
-        self._outputs_from_state()
+        self._set_plant(x, p, self._v[self.vr("h_int")])
+        self._outputs_from_state(self._x)
         return []
 
-    def _step_model(self, t, h):
-        if h > MAX_SUBSTEPS * self._h_int and self._refuse_costly_step(h, self._h_int, core.substeps, MAX_SUBSTEPS,
-                                                                       "about 4 s of computation"):
-            return False
-        x = core.advance(t, self._x, self._v[0:_N_IN], self._c, h, self._h_int)
-        if not self._finite_state(x, t, h, slice(0, _N_IN)):
-            return False
-        self._x = x
-        self._outputs_from_state()
-        return True
 
-    def _hidden_state(self):
-        return {"x": self._x, "par": self._par, "h_int": self._h_int}
-
-    def _restore_hidden(self, s):
-        self._x = None if s["x"] is None else tuple(s["x"])
-        self._par = None if s["par"] is None else dict(s["par"])
-        self._c = None if self._par is None else Remus100Params(**self._par).compile()
-        self._h_int = s["h_int"]
+assert Remus100Plant._in_slice == slice(0, _N_IN), "Remus100Plant: the Real inputs must be exactly U, in order"

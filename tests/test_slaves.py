@@ -191,3 +191,127 @@ def test_first_exit_outputs_in_process():
         k += 1
     assert s.get_integer([vc]) == [6] and s.get_real([vt]) == [pytest.approx(0.04, abs=1e-12)]
     assert s.get_integer([mod.VR["funnel.violations"]]) == [1]
+
+
+# --------------------------------------------------------------------------- non-finite outputs, any FMU
+
+#: admissible inputs for the models whose defaults are not (the controllers: the paper's start)
+_GOOD = {"PpcController": {}, "LosPidController": {"pose.x": -65.0, "pose.y": -15.0, "pose.z": 5.0, "pose.R11": 0.0,
+                                                   "pose.R12": -1.0, "pose.R21": 1.0, "pose.R22": 0.0,
+                                                   "pose.R33": 1.0, "ref.x": -50.0},
+         "WrenchAllocator": {"tau.X": 20.0, "tau.M": 1.0, "tau.N": -1.0, "nu.u": 1.5}}
+
+
+def _ready(model: str, good: dict | None = None):
+    """A slave initialized with admissible inputs and stepped once (0.01 s)."""
+    mod, s = _new(model)
+    good = _GOOD.get(model, {}) if good is None else good
+    s.setup_experiment(0.0, None, None)
+    s.enter_initialization_mode()
+    if good:
+        s.set_real([_vr(mod, model)[n] for n in good], list(good.values()))
+    s.exit_initialization_mode()
+    assert s.do_step(0.0, 0.01) is True, _errors(s)
+    return mod, s
+
+
+def _real_outputs(mod) -> list[int]:
+    return [i for i, v in enumerate(mod.VARIABLES) if v.causality == "output" and v.kind == "Real"]
+
+
+@pytest.mark.parametrize("model,name", [("PpcController", "pose.x"), ("PpcController", "ref.z"),
+                                        *(("LosPidController", f"{p}.{c}") for p in ("pose", "ref") for c in "xyz"),
+                                        ("WrenchAllocator", "nu.u"), ("WrenchAllocator", "nu.v"),
+                                        ("AuvPlant", "tau.M"), ("Remus100Plant", "wave.X")])
+def test_a_finite_input_that_makes_outputs_non_finite_is_discarded_and_changes_nothing(model, name):
+    """fmi2Discard (do_step False) naming the input and the outputs; outputs, time and hidden state as they
+    were: with the good input back, the next step equals that of a twin that never saw the absurd one."""
+    mod, s = _ready(model)
+    _, twin = _ready(model)
+    vr, outs = _vr(mod, model), _real_outputs(mod)
+    good = s.get_real([vr[name]])[0]
+    before = s.get_real(outs)
+    s.set_real([vr[name]], [1e300])
+    assert s.do_step(0.01, 0.01) is False
+    msg = _errors(s)[-1]
+    assert f"{name} = 1e+300" in msg and ("are not finite" in msg or "would not be finite" in msg), msg
+    named = [v.name for v in mod.VARIABLES if v.causality == "output" and f"{v.name} = " in msg]
+    assert named or "pose.*" in msg, msg                       # the outputs (the plants: their groups)
+    assert s._phase == "step mode" and s._t == 0.01            # usable, time did not move
+    assert [s._v[i] for i in outs] == before                   # the held outputs (what a getter serves)
+    s.set_real([vr[name]], [good])
+    for k in (1, 2, 3):
+        assert s.do_step(0.01 * k, 0.01) is True and twin.do_step(0.01 * k, 0.01) is True, _errors(s)
+        assert s.get_real(outs) == twin.get_real(outs)         # bit for bit: nothing was committed
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_no_finite_input_gives_non_finite_outputs_with_ok(model):
+    """Every Real input at +-1e300 (others good), 20 steps: each step is either accepted with every Real
+    output finite, or discarded with the instance usable and the input named."""
+    mod, _ = _new(model)
+    names = [v.name for v in mod.VARIABLES if v.causality == "input" and v.kind == "Real"]
+    outs = _real_outputs(mod)
+    for name in names:
+        for big in (1e300, -1e300):
+            _, s = _ready(model)
+            s.set_real([_vr(mod, model)[name]], [big])
+            for k in range(1, 21):
+                n_err = len(_errors(s))
+                if s.do_step(0.01 * k, 0.01):
+                    got = s.get_real(outs)
+                    assert all(math.isfinite(x) for x in got), (name, big, k, got)
+                else:
+                    assert s._phase == "step mode", (name, big, _errors(s)[-1])
+                    assert len(_errors(s)) == n_err + 1 and f"{name} = {big!r}" in _errors(s)[-1]
+                    break
+
+
+def test_the_template_checks_the_outputs_of_a_model_that_does_not():
+    """A new model that writes whatever its law gives cannot forget the check: it is the template's."""
+    from auvppc_fmi import AuvFmuBase, V
+
+    class Careless(AuvFmuBase):
+        VARIABLES = (V("u", "Real", "input", "1", "input u", 1.0), V("y", "Real", "output", "1", "y = u^2"),
+                     V("z", "Real", "output", "1", "z = u"))
+
+        def _step_model(self, t, h):
+            u = self._v[0]
+            self._v[1:3] = [u * u, u]
+            return True
+
+    s = Careless(instance_name="careless")
+    _start(s)
+    assert s.do_step(0.0, 0.5) is True and s.get_real([1, 2]) == [1.0, 1.0]
+    s.set_real([0], [1e200])
+    assert s.do_step(0.5, 0.5) is False
+    assert _errors(s) == ["Careless 'careless': doStep(0.5, 0.5) refused: the outputs y = inf are not finite for the "
+                          "finite inputs u = 1e+200 (largest first); use inputs and parameters of a physical "
+                          "magnitude (the state and the outputs stay those of t = 0.5 s)"]
+    assert s.get_real([1, 2]) == [1.0, 1.0]
+    s.set_real([0], [3.0])
+    assert s.do_step(0.5, 0.5) is True and s.get_real([1, 2]) == [9.0, 3.0]
+
+
+def test_the_getter_and_setter_fast_paths_agree_with_the_checked_ones():
+    """Served from the buffer by one slice (contiguous references) or per reference, the same values; a
+    list the caller changes after a call is not mistaken for the cached one."""
+    mod, s = _ready("AuvPlant")
+    _, t = _ready("AuvPlant")
+    vr = _vr(mod, "AuvPlant")
+    pose = [vr[f"pose.{c}"] for c in ("x", "y", "z", "R11", "R12", "R13", "R21", "R22", "R23", "R31", "R32", "R33")]
+    mixed = pose + [vr["nu.u"], vr["nu.q"], vr["nu.r"]]
+    tau = [vr["tau.X"], vr["tau.M"], vr["tau.N"]]
+    for k in range(1, 6):
+        for vrs in (pose, mixed, pose, list(reversed(mixed))):
+            assert s.get_real(list(vrs)) == [s._v[i] for i in vrs]
+        key = list(tau)
+        s.set_real(key, [10.0 * k, 1.0, -1.0])
+        t.set_real(list(tau), [10.0 * k, 1.0, -1.0])
+        key[1] = vr["wave.X"]                                  # changed after the call: a new set
+        s.set_real(key, [10.0 * k, 0.0, -1.0])
+        t.set_real([vr["tau.X"], vr["wave.X"], vr["tau.N"]], [10.0 * k, 0.0, -1.0])
+        assert s._v == t._v
+        assert s.do_step(0.01 * k, 0.01) and t.do_step(0.01 * k, 0.01)
+    s.set_real(tau, [1.0, 2.0])                                # too few values: refused, nothing resized
+    assert len(s._v) == len(mod.VARIABLES) and "3 value references but 2 values" in _errors(s)[-1]

@@ -72,6 +72,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple, Sequence
 
+from . import integrate
 from .checks import field_type_problems
 from .so3 import quat_to_rot, rot_to_quat
 
@@ -397,7 +398,8 @@ def crossflow(a: float, b: float, c: Compiled) -> tuple[float, float]:
         s_lo, s_hi = 0.0, (1.0 if a > 0.0 else -1.0)
     else:
         tk = (-a / b - c.cf_x0) / c.cf_dx
-        k = 0 if tk <= 0.0 else (21 if tk >= 21.0 else int(math.ceil(tk)))
+        # NaN (a state gone non-finite) takes the first branch: int() of it would raise
+        k = 0 if not tk > 0.0 else (21 if tk >= 21.0 else int(math.ceil(tk)))
         s_hi = 1.0 if b > 0.0 else -1.0
         s_lo = -s_hi
     aa, ab2, bb = a * a, 2.0 * a * b, b * b
@@ -571,44 +573,17 @@ def rhs(t: float, x: Sequence[float], U: Sequence[float], c: Compiled) -> tuple[
 
 # --------------------------------------------------------------------------- integration
 
-def _axpy(x: Sequence[float], k: Sequence[float], h: float) -> tuple[float, ...]:
-    """x + h k for 16-vectors, unrolled (about three times faster than a zip)."""
-    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13, x14, x15 = x
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15 = k
-    return (x0 + h * k0, x1 + h * k1, x2 + h * k2, x3 + h * k3, x4 + h * k4, x5 + h * k5, x6 + h * k6,
-            x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11, x12 + h * k12,
-            x13 + h * k13, x14 + h * k14, x15 + h * k15)
-
-
-def rk4_step(t: float, x: Sequence[float], U: Sequence[float], c: Compiled, h: float) -> tuple[float, ...]:
-    """One classical RK4 step of :func:`rhs` with ``U`` held, then the
-    quaternion renormalized (a projection back onto the unit sphere)."""
-    hh = 0.5 * h
-    k1 = rhs(t, x, U, c)
-    k2 = rhs(t + hh, _axpy(x, k1, hh), U, c)
-    k3 = rhs(t + hh, _axpy(x, k2, hh), U, c)
-    k4 = rhs(t + h, _axpy(x, k3, h), U, c)
-    y = _axpy(x, [a + 2.0 * (b + cc) + d for a, b, cc, d in zip(k1, k2, k3, k4)], h / 6.0)
-    q0, q1, q2, q3 = y[3], y[4], y[5], y[6]
-    s = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    return y[:3] + (q0 * s, q1 * s, q2 * s, q3 * s) + y[7:]
-
-
-def substeps(h: float, h_int: float) -> int:
-    """Number of equal RK4 substeps of at most ``h_int`` that cover ``h``
-    (a relative slack of 1e-9 keeps h = h_int one substep)."""
-    return max(1, int(math.ceil(h / h_int * (1.0 - 1e-9))))
+#: One classical RK4 step of :func:`rhs` with ``U`` held, then the quaternion
+#: renormalized (a projection back onto the unit sphere): ``rk4_step(t, x, U, c, h)``.
+rk4_step = integrate.rk4_unit_quaternion(rhs, N_STATE)
+substeps = integrate.substeps
 
 
 def advance(t: float, x: Sequence[float], U: Sequence[float], c: Compiled,
             h: float, h_int: float) -> tuple[float, ...]:
     """Integrate ``[t, t + h]`` with equal RK4 substeps of at most ``h_int``,
     landing exactly on ``t + h``; ``U`` is held (zero-order hold)."""
-    n = substeps(h, h_int)
-    dt = h / n
-    for i in range(n):
-        x = rk4_step(t + i * dt, x, U, c, dt)
-    return x
+    return integrate.advance(rk4_step, t, x, U, c, h, h_int)
 
 
 def initial_state(pos: Sequence[float], R: Sequence[float], nu: Sequence[float],

@@ -210,7 +210,7 @@ def _cases(models) -> dict:
         "condition b of Sec. IV-A fails: rho_o_0 must exceed |e_o(0)| = 0.688 (it is 0.45)", True)
     out[("PpcController", "finite but absurd input")] = (
         ["--set-step", f"r:{_vr(c, 'pose.x')}=1e300"], 0.01, {"fmi2DoStep": [2]},
-        "the law gives non-finite outputs (err.e_d = inf, xi.d = inf) for the finite inputs pose.x = 1e+300", False)
+        "the outputs err.e_d = inf, xi.d = inf are not finite for the finite inputs pose.x = 1e+300", False)
     pl = models["AuvPlant"]
     out[("AuvPlant", "huge step")] = (
         ["--first-step", "1e6", "--no-setup-stop"], 0.01, {"fmi2DoStep(first)": [2]},
