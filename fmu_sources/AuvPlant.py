@@ -92,9 +92,9 @@ class AuvPlant(Fmi2Slave):
         if euler:
             v[_EULER] = so3.rot_to_euler_zyx(y[3:12])
 
-    def _outputs_from_state(self, x):
+    def _outputs_of(self, x):
         R = plant.rotation(x)
-        self._v[_OUT] = (x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
+        return (x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
 
     def _init_model(self):
         p = self.params(MASS_NAMES + DAMPING_NAMES)
@@ -110,8 +110,9 @@ class AuvPlant(Fmi2Slave):
         if problems:
             return problems
         self._set_plant(plant.initial_state(v[_P0], R0, v[_NU0]), VehicleParams(**p).as_tuple(), h_int)
-        self._outputs_from_state(self._x)
+        v[_OUT] = self._outputs_of(self._x)
         return []
 
 # the core's input vector U is the Real inputs, in table order (what PlantSlave passes to advance)
 assert AuvPlant._in_slice == _IN, "AuvPlant: the Real inputs must be exactly U of auvppc.plant, in order"
+assert AuvPlant._step_out == _OUT, "AuvPlant: _outputs_of gives every output, in table order"

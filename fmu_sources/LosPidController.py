@@ -146,10 +146,10 @@ class LosPidController(Fmi2Slave):
         if not (total - total == 0.0):
             self._error(f"doStep({t!r}, {h!r}) refused: the filter and integrator state would not be finite "
                         f"({s!r}) for the finite {self._largest_inputs()}; inputs must be of a physical magnitude")
-            return False
+            return None
         self._s_next = s
-        self._write(out)
-        return True
+        tau, diag, _ = out
+        return tau + diag[:18]
 
     def _commit_step(self):
         self._s = self._s_next

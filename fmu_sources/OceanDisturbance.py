@@ -95,8 +95,7 @@ class OceanDisturbance(Fmi2Slave):
         # the drift advances here, not in a commit: were the template to refuse the outputs (only
         # parameters of absurd size can make them non-finite), the drift would stay advanced
         self._drift.advance(h)
-        self._write(t + h)
-        return True
+        return self._drift.current() + dist.waves(t + h, self._table)
 
     def _hidden_state(self):
         return None if self._drift is None else {"drift": self._drift.get_state()}

@@ -111,6 +111,8 @@ class PpcController(Fmi2Slave):
 
     VARIABLES = VARIABLES
     FEEDTHROUGH = True
+    # the law's outputs; the funnel bookkeeping (finite by construction) is written at the commit
+    STEP_OUTPUTS = _LAW_OUT
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -173,12 +175,9 @@ class PpcController(Fmi2Slave):
         if violated and self._strict:
             self._error(f"funnel exit at t = {t!r} s: {_detail(xi, violated)} >= 1 (strict = true); "
                         f"widen the performance functions, lower the step size or set strict = false")
-            return False
-        v = self._v
-        v[_LAW_OUT] = tau + err + cmd + xi + rho
-        v[_OK] = not violated
+            return None
         self._pending = (t, xi, violated)
-        return True
+        return tau + err + cmd + xi + rho
 
     def _commit_step(self):
         # the funnel bookkeeping, once the template has accepted the law's outputs
@@ -193,6 +192,7 @@ class PpcController(Fmi2Slave):
             self.log(f"{self.modelName} '{self.instance_name}': back inside the funnel at t = {t!r} s",
                      Fmi2Status.ok)
         v = self._v
+        v[_OK] = not violated
         v[_PEAKS] = mon.peaks
         v[_VIOLATIONS] = mon.violations
         v[_FIRST_T] = mon.first_exit_time

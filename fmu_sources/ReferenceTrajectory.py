@@ -66,8 +66,7 @@ class ReferenceTrajectory(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
-        self._v[_REF] = self._traj(t + h)   # the template refuses the step if p_d is not finite
-        return True
+        return self._traj(t + h)   # the template refuses the step if p_d is not finite
 
     def _restore_hidden(self, s):
         P = self._params()

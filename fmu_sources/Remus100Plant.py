@@ -127,14 +127,14 @@ class Remus100Plant(Fmi2Slave):
     def _compiled(self, par):
         return Remus100Params(**par).compile()
 
-    def _outputs_from_state(self, x):
+    def _outputs_of(self, x):
         c, v = self._arg, self._v
         U = v[0:_N_IN]
         R = core.rotation(x)
         ur, vr, wr = core.relative_velocity(x, U)
         X, _, _, _, M, N = core.actuator_forces(x[13], x[14], x[15], ur, vr, wr, c)
-        v[_OUT0:_OUT0 + _N_OUT] = ((x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
-                                   + (ur, vr, wr) + x[13:16] + (X, M, N))
+        return ((x[0], x[1], x[2]) + R + so3.rot_to_euler_zyx(R) + x[7:13]
+                + (ur, vr, wr) + x[13:16] + (X, M, N))
 
     def _params(self):
         p = self.params(_PHYS_NAMES)
@@ -168,7 +168,7 @@ class Remus100Plant(Fmi2Slave):
             problems, x, p = self._build()
             if not problems:
                 self._set_plant(x, p, self._v[self.vr("h_int")])
-                self._outputs_from_state(self._x)
+                self._v[_OUT0:_OUT0 + _N_OUT] = self._outputs_of(self._x)
                 return
         except Exception:
             pass  # provisional outputs only; exitInitializationMode reports problems
@@ -185,8 +185,9 @@ class Remus100Plant(Fmi2Slave):
         if problems:
             return problems
         self._set_plant(x, p, self._v[self.vr("h_int")])
-        self._outputs_from_state(self._x)
+        self._v[_OUT0:_OUT0 + _N_OUT] = self._outputs_of(self._x)
         return []
 
 
 assert Remus100Plant._in_slice == slice(0, _N_IN), "Remus100Plant: the Real inputs must be exactly U, in order"
+assert Remus100Plant._step_out == slice(_OUT0, _OUT0 + _N_OUT), "Remus100Plant: _outputs_of gives every output"

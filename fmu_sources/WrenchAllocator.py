@@ -99,8 +99,8 @@ class WrenchAllocator(Fmi2Slave):
         self._write()
 
     def _step_model(self, t, h):
-        self._write()
-        return True
+        v = self._v
+        return self._alloc.allocate(v[0], v[1], v[2], v[3], v[4], v[5])
 
     def _hidden_state(self):
         return self._alloc is not None  # the allocator is rebuilt from the restored parameters

@@ -371,6 +371,34 @@ def test_non_finite_input_discards_the_step_naming_the_input(models, model, name
         assert i.step(0.0, 0.01) == OK
 
 
+@pytest.mark.parametrize("model,name", [("PpcController", "pose.x"), ("LosPidController", "pose.z"),
+                                        ("LosPidController", "ref.y"), ("WrenchAllocator", "nu.u"),
+                                        ("WrenchAllocator", "nu.v"), ("AuvPlant", "tau.M"), ("Remus100Plant", "wave.X")])
+def test_a_finite_input_with_non_finite_outputs_discards_the_step_naming_input_and_outputs(models, model, name):
+    """Every FMU, through fmpy: the template checks the outputs after each doStep (issue 18); the step is
+    refused with fmi2Discard and one error naming the input and the outputs, the held outputs stay, and
+    the instance steps on once the input is physical again."""
+    m = models[model]
+    good = {"AuvPlant": plant_inputs(0.0), "WrenchAllocator": {"tau.X": 20.0, "nu.u": 1.5},
+            "Remus100Plant": {}}.get(model, PAPER_START)
+    outs = [n for n in m.outputs if m.vars[n].type == "Real"]
+    with Instance(m) as i:
+        assert i.init({}, good) == OK
+        assert i.step(0.0, 0.01) == OK
+        held = i.get(outs)
+        assert i.set({name: 1e300}) == OK
+        assert i.step(0.01, 0.01) == DISCARD
+        assert len(i.errors) == 1, i.errors
+        msg = i.errors[0]
+        assert msg.startswith(f"{model} '{i.name}': doStep(0.01, 0.01) refused: the ") and f"{name} = 1e+300" in msg
+        assert [n for n in outs if f"{n} = " in msg] or "(pose.*, nu.*" in msg, msg
+        assert i.set({name: good.get(name, float(m.vars[name].start or 0.0))}) == OK
+        if model in ("AuvPlant", "Remus100Plant"):             # no feedthrough: the outputs of t = 0.01 s
+            assert i.get(outs) == held
+        assert i.step(0.01, 0.01) == OK
+        assert all(math.isfinite(x) for x in i.get(outs)) and len(i.errors) == 1
+
+
 # model -> case -> (parameters, extra init inputs, fragments the logged error must contain)
 INIT_FAILURES = {
     "AuvPlant": {

@@ -277,8 +277,7 @@ def test_the_template_checks_the_outputs_of_a_model_that_does_not():
 
         def _step_model(self, t, h):
             u = self._v[0]
-            self._v[1:3] = [u * u, u]
-            return True
+            return u * u, u
 
     s = Careless(instance_name="careless")
     _start(s)

@@ -19,7 +19,7 @@ class PlantSlave(AuvFmuBase):
 
     A subclass sets ``_advance`` and ``_substeps`` (the core's, as static methods), ``H_INT``
     (the default ``h_int``) and ``STEP_COST`` (what ``MAX_SUBSTEPS`` substeps cost, for the
-    refusal), and defines :meth:`_outputs_from_state`; its ``_init_model`` ends with
+    refusal), and defines :meth:`_outputs_of`; its ``_init_model`` ends with
     :meth:`_set_plant`.
     """
 
@@ -27,6 +27,7 @@ class PlantSlave(AuvFmuBase):
     MAX_SUBSTEPS: ClassVar[int] = 100_000
     H_INT: ClassVar[float] = 0.001
     STEP_COST: ClassVar[str] = "seconds of computation"
+    HINT = "a smaller h_int, or inputs of a physical magnitude"
     _advance: ClassVar[Callable[..., tuple]]
     _substeps: ClassVar[Callable[[float, float], int]]
 
@@ -52,13 +53,13 @@ class PlantSlave(AuvFmuBase):
         """What ``_advance`` takes for the parameters ``par`` (default: ``par`` itself)."""
         return par
 
-    def _outputs_from_state(self, x: Sequence[float]) -> None:
-        """Write the outputs of state ``x`` into ``self._v``."""
+    def _outputs_of(self, x: Sequence[float]) -> tuple:
+        """The outputs (``STEP_OUTPUTS``) at state ``x``."""
         raise NotImplementedError
 
-    def _step_model(self, t: float, h: float) -> bool:
+    def _step_model(self, t: float, h: float) -> tuple | None:
         if h > self._h_max and self._refuse_costly_step(h):
-            return False
+            return None
         x = self._advance(t, self._x, self._v[self._in_slice], self._arg, h, self._h_int)
         s = sum(x)
         if not (s - s == 0.0):
@@ -68,10 +69,9 @@ class PlantSlave(AuvFmuBase):
             self._error(f"doStep({t!r}, {h!r}) refused: the state, and so the outputs ({groups}), would not be "
                         f"finite at t = {t + h!r} s for the finite {self._largest_inputs()}; reduce h_int or use "
                         f"inputs of a physical magnitude (the state and the outputs stay those of t = {t!r} s)")
-            return False
+            return None
         self._x_next = x
-        self._outputs_from_state(x)
-        return True
+        return self._outputs_of(x)
 
     def _commit_step(self) -> None:
         self._x = self._x_next

@@ -143,6 +143,11 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
     VARIABLES: ClassVar[tuple[V, ...]] = ()
     #: True if outputs depend on inputs within a step (direct feedthrough).
     FEEDTHROUGH: ClassVar[bool] = False
+    #: The outputs ``_step_model`` returns (a slice of value references); None: every variable from
+    #: the first output to the last.  Outputs outside it are the model's to write in ``_commit_step``.
+    STEP_OUTPUTS: ClassVar[slice | None] = None
+    #: How to fix non-finite outputs, in a refused step's message.
+    HINT: ClassVar[str] = "inputs and parameters of a physical magnitude"
     author = "auv-ppc-cosim developers"
     license = "MIT"
     version = auvppc.__version__
@@ -160,6 +165,9 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
             setattr(cls, name, value)
         cls._real_all = cls._kind_all["Real"]
         cls._real_step_settable = cls._kind_step_settable["Real"]
+        cls._has_inputs = cls._in_slice.stop > cls._in_slice.start
+        cls._step_out = cls.STEP_OUTPUTS or cls._out_span
+        cls._step_n = len(range(*cls._step_out.indices(len(cls.VARIABLES))))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -332,25 +340,25 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
             # Fast path: everything in order.  The inputs are checked by one sum (NaN and inf
-            # propagate), and so are the outputs the model wrote (``_out_span``, restored if the
-            # step is refused); the model commits its state only once both passed.
+            # propagate), and so are the outputs the model computed, before they are written
+            # to the buffer and the model commits its state.
             if (self._phase is STEP and 0.0 < step_size < _INF and -1e-9 <= current_time - self._t <= 1e-9
                     and current_time + step_size <= self._t_stop_eff):
-                v = self._v
-                s = sum(v[self._in_slice])
-                if s - s == 0.0:
-                    out = self._out_span
-                    held = v[out]
-                    if self._step_model(current_time, step_size):
-                        s = sum(v[out])
-                        if s - s == 0.0:
-                            self._commit_step()
-                            self._t = current_time + step_size
-                            self._dirty = False
-                            return True
-                        return self._outputs_not_finite(held, current_time, step_size)
-                    v[out] = held
+                if self._has_inputs:
+                    s = sum(self._v[self._in_slice])
+                    if not (s - s == 0.0):
+                        return self._do_step_checked(current_time, step_size)
+                y = self._step_model(current_time, step_size)
+                if y is None:
                     return False
+                s = sum(y)
+                if s - s == 0.0 and len(y) == self._step_n:
+                    self._v[self._step_out] = y
+                    self._commit_step()
+                    self._t = current_time + step_size
+                    self._dirty = False
+                    return True
+                return self._accept_step(y, current_time, step_size)
             return self._do_step_checked(current_time, step_size)
         except Exception as exc:  # never let an exception out of doStep
             self._fail("fmi2DoStep", f"doStep({current_time!r}, {step_size!r}) failed: unexpected "
@@ -390,33 +398,26 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
         if bad is not None:
             self._error(f"input {bad} is not finite; inputs must be finite numbers")
             return False
-        v, out = self._v, self._out_span
-        held = v[out]
-        if not self._step_model(current_time, step_size):
-            v[out] = held
+        y = self._step_model(current_time, step_size)
+        return False if y is None else self._accept_step(y, current_time, step_size)
+
+    def _accept_step(self, y: Sequence, t: float, h: float) -> bool:
+        """Write the step's outputs ``y`` and commit the model's state, or refuse the step (logged,
+        nothing written or committed) if an output is not finite."""
+        n = self._step_n
+        if len(y) != n:
+            raise RuntimeError(f"_step_model returned {len(y)} values for the {n} outputs of {self._step_out}")
+        bad = self._non_finite_outputs(y, self._step_out.start)
+        if bad:
+            self._error(f"doStep({t!r}, {h!r}) refused: the outputs {bad} are not finite for the finite "
+                        f"{self._largest_inputs()}; use {self.HINT} (the state and the outputs stay those of "
+                        f"t = {t!r} s)")
             return False
-        if self._non_finite_outputs():
-            return self._outputs_not_finite(held, current_time, step_size)
+        self._v[self._step_out] = y
         self._commit_step()
-        self._t = current_time + step_size
+        self._t = t + h
         self._dirty = False
         return True
-
-    def _outputs_not_finite(self, held: list, t: float, h: float) -> bool:
-        """After a step whose outputs did not sum to a finite number: refuse it (outputs back to
-        ``held``, nothing committed, logged), unless every output is finite after all (the sum
-        overflowed), in which case the step is committed."""
-        bad = self._non_finite_outputs()
-        if not bad:
-            self._commit_step()
-            self._t = t + h
-            self._dirty = False
-            return True
-        self._v[self._out_span] = held
-        self._error(f"doStep({t!r}, {h!r}) refused: the outputs {bad} are not finite for the finite "
-                    f"{self._largest_inputs()}; use inputs and parameters of a physical magnitude (the state "
-                    f"and the outputs stay those of t = {t!r} s)")
-        return False
 
     def _non_finite_input(self) -> str | None:
         """``"name = value"`` of the first non-finite Real input, or None."""
@@ -427,12 +428,16 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
                 return f"{self.VARIABLES[i].name} = {x!r}"
         return None
 
-    def _non_finite_outputs(self) -> str:
-        """``"name = value, ..."`` of the Real outputs that are not finite ("" if none)."""
-        v, specs = self._v, self.VARIABLES
-        bad = [i for i in self._real_out if not (v[i] - v[i] == 0.0)]
+    def _non_finite_outputs(self, values: Sequence | None = None, start: int = 0) -> str:
+        """``"name = value, ..."`` of the Real outputs that are not finite ("" if none): in the
+        buffer, or in ``values`` holding the variables from value reference ``start`` on."""
+        specs = self.VARIABLES
+        if values is None:
+            values = self._v
+        idx = [i for i in self._real_out if 0 <= i - start < len(values)]
+        bad = [(i, values[i - start]) for i in idx if not (values[i - start] - values[i - start] == 0.0)]
         more = f" and {len(bad) - _NAMED} more" if len(bad) > _NAMED else ""
-        return ", ".join(f"{specs[i].name} = {v[i]!r}" for i in bad[:_NAMED]) + more
+        return ", ".join(f"{specs[i].name} = {x!r}" for i, x in bad[:_NAMED]) + more
 
     def _largest_inputs(self) -> str:
         """The Real inputs of largest magnitude, largest first, as text (or, for a model without
@@ -633,13 +638,13 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
         """Step mode, FEEDTHROUGH only: recompute the outputs from the inputs just set,
         at the current communication point, without advancing any state."""
 
-    def _step_model(self, t: float, h: float) -> bool:
-        """Compute the step ``[t, t + h]``: write the outputs at its end into ``self._v`` and
-        keep the new hidden state pending for :meth:`_commit_step`; False (after logging why)
-        refuses the step.  Either way nothing else may change: the template checks the outputs
-        and restores them if it refuses the step."""
+    def _step_model(self, t: float, h: float) -> Sequence | None:
+        """The values of the outputs ``STEP_OUTPUTS`` at the end of the step ``[t, t + h]``, with
+        the new hidden state kept pending for :meth:`_commit_step`; nothing may change here.
+        None (after logging why) refuses the step.  The template writes the values, if they
+        are all finite, and then commits."""
         raise NotImplementedError
 
     def _commit_step(self) -> None:
         """Make the pending state of the last :meth:`_step_model` the model's state (the
-        template calls it once the outputs are known to be finite)."""
+        template calls it once the step's outputs are written)."""

@@ -22,8 +22,7 @@ def test_a_restored_state_keeps_the_step_mode_fast_paths():
         VARIABLES = (V("u", "Real", "input", "1", "input u", 0.0), V("y", "Real", "output", "1", "output y"))
 
         def _step_model(self, t, h):
-            self._v[1] = self._v[0] * h
-            return True
+            return (self._v[0] * h,)
 
     s = Probe(instance_name="probe")
     s.setup_experiment(0.0)
