@@ -8,6 +8,7 @@ gives the messages."""
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 from typing import Any, ClassVar, Sequence
 from xml.etree.ElementTree import Element
 
@@ -184,6 +185,7 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
         # (None: not contiguous); a copy, never the caller's list, which it may change
         self._get_key: list | None = None
         self._get_sl: slice | None = None
+        self._get_pick: Any = None
         self._set_key: list | None = None
         self._set_sl: slice | None = None
         self._set_n = -1
@@ -518,14 +520,15 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
                 sl = self._get_sl
                 if sl is not None:
                     return self._v[sl]
-                v = self._v
-                return [v[i] for i in vrs]
+                return list(self._get_pick(self._v))
         except Exception:
             pass
         try:
             if self._phase is STEP and not self._dirty and self._real_all.issuperset(vrs):
                 key = list(vrs)
                 self._get_key, self._get_sl = key, _contiguous(key)
+                # two or more references (one is contiguous): itemgetter gives a tuple
+                self._get_pick = None if self._get_sl is not None else itemgetter(*key)
                 v = self._v
                 return [v[i] for i in key]
             if self._phase is not ERROR:
