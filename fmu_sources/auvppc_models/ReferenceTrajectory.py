@@ -66,13 +66,7 @@ class ReferenceTrajectory(Fmi2Slave):
         return []
 
     def _step_model(self, t, h):
-        p = self._traj(t + h)
-        s = p[0] + p[1] + p[2]
-        if not (s - s == 0.0):
-            self._error(f"p_d({t + h!r}) = {p!r} is not finite; use physical trajectory parameters")
-            return False
-        self._v[_REF] = p
-        return True
+        return self._traj(t + h)   # the template refuses the step if p_d is not finite
 
     def _restore_hidden(self, s):
         P = self._params()
