@@ -131,11 +131,11 @@ def test_rudder_fraction_without_current_is_the_ratio_of_radii():
 
 
 def test_study_nominal_and_mission_match_the_scenario_file():
-    system = scenarios.load("remus100-fins")
+    """The study's nominal mission is remus100-fins-limit's; its hand tuning overrides every gain and funnel."""
+    system = scenarios.load(remus_fins.SCENARIO)
     p = {c.name: dict(c.parameters) for c in system.components}
-    ctl = p["controller"]
-    for k, v in remus_fins.tuning(**remus_fins.NOMINAL).items():
-        assert ctl[k.split(".", 1)[1]] == pytest.approx(v), k
+    hand = {**remus_fins.HAND, **remus_fins.tuning(**remus_fins.NOMINAL)}
+    assert {f"controller.{k}" for k in p["controller"] if k != "strict"} <= set(hand)
     for k, v in remus_fins.mission().items():
         comp, name = k.split(".", 1)
         assert p[comp][name] == pytest.approx(v, rel=2e-3), k

@@ -2,7 +2,7 @@
 
     python -m cosim compare SCENARIO [--controllers ppc,los-pid] [--stop-time T]
                             [--set comp.param=value ...] [--out DIR]
-                            [--plants nominal|perturbed] [--workers N]
+                            [--plants nominal|perturbed] [--workers N] [--model-error E]
 """
 
 from __future__ import annotations
@@ -42,6 +42,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="nominal: the scenario as it is; perturbed: the slender plants with masses and "
                         "dampings x0.5 and x2 (plants.json, plants.md)")
     p.add_argument("--workers", type=int, default=2, help="worker processes for --plants perturbed (default 2)")
+    p.add_argument("--model-error", type=float, default=0.0, metavar="E",
+                   help="relative error of the nominal model LOS-PID's tuning rule uses: every mass and "
+                        "damping x(1 + E) (default 0; 0.2 tunes LOS-PID on a 20 %% heavier, 20 %% more damped "
+                        "vehicle)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -59,9 +63,18 @@ def main(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
+    import math
+
+    if not (math.isfinite(args.model_error) and args.model_error > -1.0):
+        raise UsageError(f"--model-error {args.model_error!r}: must be a number > -1 (0.2: masses and "
+                         f"dampings x1.2)")
+    err = args.model_error
     perturbed = args.plants == "perturbed"
     name = scenario_path(args.scenario).stem
-    out = Path(args.out) if args.out else home() / "comparisons" / (f"{name}-plants" if perturbed else name)
+    stem = f"{name}-plants" if perturbed else name
+    if err:
+        stem += f"-model-error-{err:g}"
+    out = Path(args.out) if args.out else home() / "comparisons" / stem
     files = ("plants.json", "plants.md") if perturbed else COMPARISON_FILES
     check_writable(out, files)
     with DirectoryLock(out, f"cosim compare {name}"):
@@ -72,7 +85,7 @@ def main(args: argparse.Namespace) -> int:
 
             try:
                 rec = study(scenario_path(args.scenario), controllers, stop_time=args.stop_time,
-                            workers=args.workers, overrides=_parse_sets(args.set))
+                            workers=args.workers, overrides=_parse_sets(args.set), model_error=err)
             except ValueError as exc:
                 raise UsageError(str(exc)) from None
             write_json(out / "plants.json", rec)
@@ -85,7 +98,7 @@ def main(args: argparse.Namespace) -> int:
             return 0
         system = load(args)
         try:
-            rec = compare(system, controllers, out)
+            rec = compare(system, controllers, out, model_error=err)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
     ok = True

@@ -7,7 +7,8 @@ time, and all masses and all dampings together (the four corners
 m_w >= m_u after scaling: beyond it the Munk coupling destabilizes the
 plant itself, findings.md section 3).  Each case runs with every
 controller, untouched: PPC with the scenario's parameters, LOS-PID with
-its nominal tuning.  Nothing is tuned per plant.
+its rule's tuning on the *nominal* plant (:func:`cosim.tuning.lospid_parameters`,
+optionally on a nominal model with an error).  Nothing is tuned per plant.
 
 Each run is reduced in its worker process to one row (:func:`row`) of
 :func:`.metrics.controller_metrics`; no recording is kept.  The workers are spawned
@@ -89,14 +90,14 @@ def row(m: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def run_case(scenario: str, overrides: Mapping[str, Any], controller: str,
-             fmu_dir: str | None = None) -> dict[str, Any]:
-    """Run ``scenario`` with ``overrides`` and ``controller`` in its place; one :func:`row`."""
+             fmu_dir: str | None = None, parameters: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """Run ``scenario`` with ``overrides`` and ``controller`` (with ``parameters``) in its place; one :func:`row`."""
     from .. import scenarios
     from .runner import ppc_params, run_controller, steady_window
 
     system = scenarios.load(scenario, dict(overrides), fmu_dir=fmu_dir)
     params, _ = ppc_params(system)
-    r = run_controller(system, controller)
+    r = run_controller(system, controller, parameters=parameters)
     from .metrics import controller_metrics
 
     out = row(controller_metrics(r.data, params, steady_window(params, system.stop_time), r.roles))
@@ -113,10 +114,10 @@ def run_case(scenario: str, overrides: Mapping[str, Any], controller: str,
 
 
 def _worker(job: tuple) -> dict[str, Any]:
-    label, scenario, overrides, controller, fmu_dir = job
+    label, scenario, overrides, controller, fmu_dir, parameters = job
     t0 = time.perf_counter()
     try:
-        r = run_case(scenario, overrides, controller, fmu_dir)
+        r = run_case(scenario, overrides, controller, fmu_dir, parameters)
     except Exception as exc:  # a row, never a lost study
         r = {"completed": False, "failure": f"{type(exc).__name__}: {exc}"[:300],
              "wall_s": time.perf_counter() - t0}
@@ -124,7 +125,7 @@ def _worker(job: tuple) -> dict[str, Any]:
 
 
 def run_cases(jobs: Sequence[tuple], workers: int = 2) -> list[dict[str, Any]]:
-    """Run ``(label, scenario, overrides, controller, fmu_dir)`` jobs in ``workers`` spawned processes, in order."""
+    """Run ``(label, scenario, overrides, controller, fmu_dir, parameters)`` jobs in ``workers`` spawned processes, in order."""
     if workers <= 1:
         return [_worker(j) for j in jobs]
     ctx = multiprocessing.get_context("spawn")
@@ -134,7 +135,7 @@ def run_cases(jobs: Sequence[tuple], workers: int = 2) -> list[dict[str, Any]]:
 
 def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
           stop_time: float | None = None, workers: int = 2,
-          overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+          overrides: Mapping[str, Any] | None = None, model_error: float = 0.0) -> dict[str, Any]:
     """Every slender perturbed plant (:func:`plant_cases`) with every controller.
 
     Parameters
@@ -150,6 +151,8 @@ def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
         Spawned worker processes (1: in this process).
     overrides : mapping, optional
         Further overrides of the scenario (``--set``).
+    model_error : float
+        Relative error of the nominal model LOS-PID is tuned on (:func:`cosim.tuning.lospid_rule`).
 
     Returns
     -------
@@ -160,7 +163,7 @@ def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
     """
     from .. import scenarios
     from ..paths import fmu_dir
-    from .runner import ppc_params, steady_window
+    from .runner import ppc_params, steady_window, tunings
     from .swap import roles_of
 
     unknown = [k for k in controllers if k not in CONTROLLERS]
@@ -176,18 +179,19 @@ def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
         raise ValueError(f"the perturbed-plant study scales AuvPlant's masses and dampings; the plant of "
                          f"{system.name!r} is {Path(str(plant.fmu)).stem}; use the paper scenario")
     cases, dropped = plant_cases(plant.parameters)
+    tuned = tunings(system, controllers, model_error)   # on the nominal plant, once
     params, _ = ppc_params(system)
     steady_from = steady_window(params, system.stop_time)
     jobs = []
     for label, values in cases:
         ov = {**base, **{f"{roles.plant}.{k}": v for k, v in values.items()}}
         for key in controllers:
-            jobs.append((label, str(scenarios.scenario_path(scenario)), ov, key, str(fmu_dir())))
+            jobs.append((label, str(scenarios.scenario_path(scenario)), ov, key, str(fmu_dir()), tuned.get(key)))
     t0 = time.perf_counter()
     rows = run_cases(jobs, workers)
     return {"scenario": system.name, "stop_time": system.stop_time, "step": system.step,
             "steady_from": steady_from, "controllers": list(controllers),
-            "dropped": dropped, "rows": rows, "wall_time_s": time.perf_counter() - t0, "workers": workers}
+            "model_error": model_error, "tunings": tuned, "dropped": dropped, "rows": rows, "wall_time_s": time.perf_counter() - t0, "workers": workers}
 
 
 def markdown(rec: Mapping[str, Any]) -> str:
@@ -198,7 +202,9 @@ def markdown(rec: Mapping[str, Any]) -> str:
     head = ["plant"]
     for k in ctrls:
         head += [f"{k}: funnel (exits; e_d >= rho_d)", f"{k}: e_d RMS / peak [m]", f"{k}: int \\|X\\|, \\|M\\|, \\|N\\| dt"]
-    lines = [f"# {rec['scenario']}: perturbed slender plants, same gains",
+    err = rec.get("model_error", 0.0) or 0.0
+    lines = [f"# {rec['scenario']}: perturbed slender plants, same gains"
+             + (f" (LOS-PID tuned on a nominal model {err:+.0%} wrong)" if err else ""),
              "",
              f"{rec['stop_time']:g} s at h = {rec['step']:g} s; steady state from t = {rec['steady_from']:.1f} s; "
              f"left out (not slender): {', '.join(rec['dropped']) or 'none'}. Funnel: PPC's d, o, t funnels "

@@ -27,7 +27,7 @@ from ..engine.system import System
 from .metrics import ORIENTATION_CHANNELS, WRENCH, Roles, controller_metrics, tracking_errors
 from .swap import CONTROLLERS, controller_component, roles_of, swap_controller
 
-__all__ = ["ControllerRun", "ppc_params", "steady_window", "run_controller", "compare", "comparison_record",
+__all__ = ["ControllerRun", "ppc_params", "tunings", "steady_window", "run_controller", "compare", "comparison_record",
            "markdown", "COMPARISON_FILES"]
 
 #: Files :func:`compare` writes into its output directory (besides one directory per controller).
@@ -87,8 +87,10 @@ def _steady_note(params: PpcParams, stop_time: float) -> str:
             f"t = {0.8 * stop_time:g} s")
 
 
-def run_controller(system: System, key: str, out_dir: Path | None = None) -> ControllerRun:
-    """Run ``system`` with controller ``key`` (of :data:`.swap.CONTROLLERS`) in the controller's place.
+def run_controller(system: System, key: str, out_dir: Path | None = None,
+                   parameters: Mapping[str, float] | None = None) -> ControllerRun:
+    """Run ``system`` with controller ``key`` (of :data:`.swap.CONTROLLERS`) in the controller's place,
+    with ``parameters`` for it (:func:`.swap.swap_controller`).
 
     Writes ``results.csv`` and ``system.toml`` to ``out_dir`` if given.  An
     FMU failure is caught: the run keeps its partial recording and the failure.
@@ -96,7 +98,7 @@ def run_controller(system: System, key: str, out_dir: Path | None = None) -> Con
     from ..engine.errors import CosimError
     from ..engine.master import run
 
-    sys_k = swap_controller(system, CONTROLLERS[key])
+    sys_k = swap_controller(system, CONTROLLERS[key], parameters)
     roles = roles_of(sys_k)
     t0 = time.perf_counter()
     failure = None
@@ -158,6 +160,20 @@ def _f(v: Any, fmt: str = ".3g") -> str:
     return str(v)
 
 
+def _tuning_note(rec: Mapping[str, Any]) -> str:
+    err = rec.get("model_error", 0.0) or 0.0
+    parts = []
+    for key, c in rec["controllers"].items():
+        if key == "los-pid":
+            p = c["parameters"]
+            what = "its nominal model" if not err else f"a nominal model {err:+.0%} wrong (masses and dampings x{1 + err:g})"
+            parts.append(f"los-pid tuned by its rule (cosim.tuning.lospid_rule) on {what}: "
+                         + ", ".join(f"{k} = {_f(v, '.4g')}" for k, v in p.items()))
+        elif key == "ppc":
+            parts.append("ppc with the scenario's parameters")
+    return "Tuning: " + "; ".join(parts) + "."
+
+
 def markdown(rec: Mapping[str, Any]) -> str:
     """``comparison.md``: the tracking table and the effort table of a :func:`comparison_record`."""
     lines = [f"# {rec['scenario']}: controllers compared",
@@ -165,6 +181,8 @@ def markdown(rec: Mapping[str, Any]) -> str:
              f"h = {rec['step']:g} s ({rec['algorithm']}), {rec['stop_time']:g} s; steady state: "
              f"{rec['steady_note']}; funnels: {rec['funnels']['source']}. Errors recomputed from "
              f"the recorded pose and reference; definitions: {rec['definitions'].split(';')[0]}.",
+             "",
+             _tuning_note(rec),
              "",
              "| controller | completed | funnel held (exits d, o, t; e_d <= rho_low) | peak \\|xi\\| d, o, t "
              "| e_d RMS / peak [m] | \\|e_o\\| RMS / peak | \\|e_t\\| RMS / peak | IAE e_d [m s] "
@@ -231,8 +249,16 @@ def _figures(runs: Sequence[ControllerRun], params: PpcParams, steady_from: floa
         comparison_effort_figure(efforts, tmp, title=f"{title}: control effort")
 
 
+def tunings(system: System, controllers: Sequence[str], model_error: float = 0.0) -> dict[str, dict[str, float]]:
+    """The parameters each controller gets by its tuning rule on ``system`` (its plant is the nominal one):
+    LOS-PID by :func:`cosim.tuning.lospid_parameters` (with ``model_error``); PPC keeps the scenario's own."""
+    from ..tuning import lospid_parameters
+
+    return {k: lospid_parameters(system, model_error) for k in controllers if k == "los-pid"}
+
+
 def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
-            out: Path | None = None) -> dict[str, Any]:
+            out: Path | None = None, model_error: float = 0.0) -> dict[str, Any]:
     """Run ``system`` with each of ``controllers`` in its controller's place; return the comparison.
 
     Parameters
@@ -244,6 +270,8 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
     out : Path, optional
         If given: ``<out>/<key>/results.csv`` and ``system.toml`` per
         controller, and :data:`COMPARISON_FILES` in ``out``, each written atomically.
+    model_error : float
+        Relative error of the nominal model LOS-PID's rule is tuned on (0.2: masses and dampings x1.2).
 
     Returns
     -------
@@ -255,8 +283,10 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
         raise ValueError(f"unknown controllers {unknown}; choose from {', '.join(CONTROLLERS)}")
     params, source = ppc_params(system)
     steady_from = steady_window(params, system.stop_time)
-    runs = [run_controller(system, k, None if out is None else Path(out) / k) for k in controllers]
+    tuned = tunings(system, controllers, model_error)
+    runs = [run_controller(system, k, None if out is None else Path(out) / k, tuned.get(k)) for k in controllers]
     rec = comparison_record(system, runs, params, source, steady_from, out=None if out is None else Path(out))
+    rec["model_error"] = model_error
     if out is not None:
         from ..analysis import write_json
         from ..engine.io import write_text

@@ -8,8 +8,9 @@ What changes with it:
 - the component's ``fmu``: the other model, in the same FMU directory (a
   bare name stays bare; a path is replaced by its sibling file);
 - its parameters: only those the new model declares are kept (PPC and
-  LOS-PID share none, so LOS-PID runs on its defaults: the nominal tuning,
-  done once, never per scenario);
+  LOS-PID share none), and ``parameters`` are added: for LOS-PID, those of
+  its tuning rule on the scenario's nominal plant (:func:`cosim.tuning.lospid_parameters`,
+  which :func:`.runner.compare` passes);
 - the recording: patterns on the controller that match nothing in the new
   model are dropped (the master rejects them), and the columns the
   comparison needs are added (plant pose, reference, ``tau.*``, the
@@ -70,7 +71,7 @@ def _variables(path: Path) -> tuple[set[str], set[str]]:
     return recordable, params
 
 
-def swap_controller(system: System, model: str) -> System:
+def swap_controller(system: System, model: str, parameters: Mapping[str, float] | None = None) -> System:
     """``system`` with ``model`` in its controller's place (module docstring).
 
     Parameters
@@ -85,13 +86,15 @@ def swap_controller(system: System, model: str) -> System:
     -------
     System
         A copy named ``<name>+<model>``; the same system if the model is
-        already in place.
+        already in place (and no ``parameters`` are given).
+    parameters : mapping, optional
+        Parameters of the new model (its tuning); they override those kept.
     """
     if model not in CONTROLLER_MODELS:
         raise ValueError(f"cannot swap in {model!r}: not a controller model; use one of "
                          f"{', '.join(sorted(CONTROLLER_MODELS))}")
     old = controller_component(system)
-    if _model(old) == model:
+    if _model(old) == model and not parameters:
         return system
     fmu = model if old.is_bare else str(Path(str(old.fmu)).with_name(f"{model}.fmu"))
     new = Component(old.name, fmu, {})
@@ -100,7 +103,11 @@ def swap_controller(system: System, model: str) -> System:
         raise FileNotFoundError(f"cannot swap in {model}: no FMU at {path}; build it first "
                                 f"(cosim.build.ensure_built)")
     names, params = _variables(path)
-    new = Component(old.name, fmu, {k: v for k, v in old.parameters.items() if k in params})
+    unknown = sorted(set(parameters or {}) - params)
+    if unknown:
+        raise ValueError(f"cannot give {model} the parameters {', '.join(unknown)}: it does not declare them")
+    new = Component(old.name, fmu, {**{k: v for k, v in old.parameters.items() if k in params},
+                                    **dict(parameters or {})})
     roles = roles_of(system)
     c = old.name + "."
     record = [p for p in system.record

@@ -37,11 +37,17 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-SCENARIO = "remus100-fins"
+SCENARIO = "remus100-fins-limit"
+#: The hand-set tuning and start this study explored (the shipped scenarios now use cosim.tuning.ppc_rule
+#: and start 7.7 m behind): every run of the study starts from these, so its figures stay reproducible.
+HAND = {"plant.y0": -7.0, "controller.k_d": 1.0, "controller.k_u": 20.0, "controller.rho_d_0": 8.0,
+        "controller.l_d": 0.05, "controller.rho_o_0": 0.5, "controller.l_o": 0.1, "controller.rho_t_0": 0.5,
+        "controller.l_t": 0.1, "controller.rho_u_0": 0.6, "controller.l_u": 0.1, "controller.rho_q_0": 0.2,
+        "controller.l_q": 0.1, "controller.rho_r_0": 0.2, "controller.l_r": 0.1, "controller.rho_low": 1.0}
 CHANNELS = ("d", "o", "t", "u", "q", "r")
 #: Which actuator serves which channel (the cascade: distance -> surge -> propeller, ...).
 ACTUATOR_OF = {"d": "n", "u": "n", "o": "delta_r", "r": "delta_r", "t": "delta_s", "q": "delta_s"}
-#: Nominal tuning of the scenario file (kept equal to it by a test).
+#: Nominal tuning of the study (with :data:`HAND`: the hand-set tuning of the former remus100-fins).
 NOMINAL = {"rho_scale": 1.0, "k_ot": 0.04, "k_qr": 2.0}
 #: The grid of the study: funnel tightness (factor on every rho_*_inf), k_o = k_t [rad/s], k_q = k_r [N m].
 GRID = {"rho_scale": (0.5, 0.75, 1.0), "k_ot": (0.02, 0.04, 0.08), "k_qr": (1.0, 2.0, 4.0)}
@@ -185,7 +191,7 @@ def run_case(overrides: Mapping[str, Any], fmu_dir: str | None = None, keep_data
     from cosim.engine.errors import CosimError
     from cosim.engine.master import run
 
-    system = scenarios.load(SCENARIO, dict(overrides), fmu_dir=fmu_dir)
+    system = scenarios.load(SCENARIO, {**HAND, **tuning(**NOMINAL), **dict(overrides)}, fmu_dir=fmu_dir)
     t0 = time.perf_counter()
     try:
         result = run(system)
