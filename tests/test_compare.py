@@ -178,7 +178,11 @@ def test_comparison_json_is_recomputed_from_the_recorded_rows(paper_out):
     assert rec["stop_time"] == PAPER_STOP
     ppc, los = rec["controllers"]["ppc"], rec["controllers"]["los-pid"]
     assert ppc["completed"] and los["completed"]
-    assert los["parameters"] == {}                        # LOS-PID on its nominal tuning
+    # LOS-PID tuned by its rule on the nominal torpedo: the tuning it always had (LosPidParams' defaults)
+    from auvppc.lospid import LosPidParams
+
+    assert los["parameters"] and all(v == getattr(LosPidParams(), k) for k, v in los["parameters"].items())
+    assert rec["model_error"] == 0.0
     assert ppc["parameters"]["rho_o_0"] == 0.8            # PPC on the scenario's
     assert rec["funnels"]["rho_o_0"] == 0.8 and rec["funnels"]["rho_low"] == 0.05
     # both start from the same state, so the same t = 0 errors
@@ -277,6 +281,24 @@ def test_exit_and_settling_counters():
 def test_bad_controller_list_is_a_usage_error(capsys):
     assert cli_main(["compare", "paper", "--controllers", "ppc,mpc"]) == 2
     assert "choose from ppc, los-pid" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_bad_model_error_is_a_usage_error(capsys, value):
+    assert cli_main(["compare", "paper", "--model-error", value]) == 2
+    assert "--model-error" in capsys.readouterr().err
+
+
+def test_swap_with_a_tuning_sets_it_and_refuses_unknown_parameters(fmu_dir):
+    from cosim.tuning import lospid_parameters
+
+    system = scenarios.load("remus100-fins", fmu_dir=fmu_dir)
+    tuned = lospid_parameters(system, 0.2)
+    los = swap_controller(system, "LosPidController", tuned)
+    assert controller_component(los).parameters == tuned
+    assert tuned["N_max"] < 5.0 and tuned["m_r"] > 8.0       # REMUS's fins; 20 % over its 7.45 kg m^2
+    with pytest.raises(ValueError, match="does not declare them"):
+        swap_controller(system, "LosPidController", {"k_d": 1.0})
 
 
 def test_perturbed_plants_are_the_slender_ones_of_the_campaigns_factors():
