@@ -50,8 +50,8 @@ def test_short_run_is_finite_and_the_fins_obey_the_lift_closed_forms(short_run):
     for name in d.dtype.names:
         assert np.all(np.isfinite(d[name].astype(float))), name
     assert d["controller.funnel.violations"][-1] == 0
-    # the vehicle starts moving (u0 = 1.5 m/s over ground, 2.0 through the water) and keeps moving
-    assert d["plant.nu_r.u"][0] == pytest.approx(2.0, abs=1e-9)
+    # the vehicle starts moving (u0 = 1.5 m/s over ground, 1.9 through the 0.4 m/s head current) and keeps moving
+    assert d["plant.nu_r.u"][0] == pytest.approx(1.9, abs=1e-9)
     assert d["plant.nu.u"].min() > 1.2
     # recorded row k holds the allocator's commands of t_{k-1} on the speed recorded at t_{k-1}
     N, M = d["controller.tau.N"][1:], d["controller.tau.M"][1:]
