@@ -4,7 +4,8 @@ The same inputs as PpcController (pose, u, q, r, desired position; no v, w,
 p and no reference derivative) and the same ``tau.*`` outputs, so a system
 description, an SSP or an OSP export swaps one for the other without
 touching a connection.  The law is :mod:`auvppc.lospid`: gains by Fossen's
-pole placement on the nominal 215-kg torpedo, tuned once.
+pole placement on a nominal model (defaults: the 215-kg torpedo; other
+vehicles: the parameters of the project's tuning rule, docs/baseline.md).
 
 In ``doStep(t_k, h)`` it evaluates the law on the inputs at t_k, holds the
 wrench over [t_k, t_k + h] and advances its filter and integrators over the

@@ -4,9 +4,11 @@ The controller sees exactly what the PPC law (:mod:`auvppc.control`) sees:
 the position p, the rotation R = [n o t] (body to inertial), the actuated
 velocities u, q, r and the desired position p_d(t); no v, w, p and no
 derivative of the reference.  Unlike PPC it uses model knowledge: its gains
-come from pole placement on a nominal model (the 215-kg torpedo of
-:data:`auvppc.vehicle.TORPEDO_215`), tuned once and used unchanged on every
-plant and scenario.
+come from pole placement on a nominal model.  The defaults are the
+215-kg torpedo of :data:`auvppc.vehicle.TORPEDO_215`; the project's tuning
+rule (``cosim.tuning.lospid_rule``, docs/baseline.md) derives the nominal
+model, poles and limits of any other vehicle, and gives these defaults on
+the torpedo.
 
 It is a sampled controller: evaluated at t_k on the inputs at t_k, the
 wrench held over [t_k, t_k + h]; its filter and integrators advance by
@@ -151,8 +153,9 @@ class LosPidParams:
     is tuned per scenario.
 
     Sources: the nominal model is :data:`auvppc.vehicle.TORPEDO_215`
-    (findings.md section 3); every pole and limit is our choice, tuned once
-    on the nominal paper vehicle and scenario (``docs/baseline.md``).
+    (findings.md section 3); the poles and limits are the tuning rule's
+    output on that vehicle and the paper's mission (``cosim.tuning.lospid_rule``,
+    ``docs/baseline.md``), which sets all of them for other vehicles.
     """
 
     # nominal model: the 215-kg torpedo, auvppc.vehicle.TORPEDO_215 (findings.md section 3)
