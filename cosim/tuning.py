@@ -386,7 +386,7 @@ def ppc_rule(mission: Mission, noise: SensorNoise = REMUS_NOISE, u0: float | Non
     funnel's width makes the distance loop no faster than the propeller lag;
     the orientation and rate funnels from the noise that the errors carry
     and, for the rates, the full-rudder turn rate; start values 1.2 times the
-    start errors (at least twice rho_inf); every funnel settles (e^-3) in a
+    start errors, at least twice rho_inf (rho_d_0: at least 1.2 rho_d_inf); every funnel settles (e^-3) in a
     quarter (distance) or an eighth (the others) of the mission.
 
     Parameters
@@ -439,7 +439,7 @@ def ppc_rule(mission: Mission, noise: SensorNoise = REMUS_NOISE, u0: float | Non
            "rho_q_0": 2.0 * rho_w_inf, "rho_q_inf": rho_w_inf, "l_q": l_w,
            "rho_r_0": 2.0 * rho_w_inf, "rho_r_inf": rho_w_inf, "l_r": l_w,
            "rho_low": rho_low}
-    out = {key: round_sig(v, 2) for key, v in out.items()}
+    out = {key: float(round_sig(v, 2)) for key, v in out.items()}
     # the speed funnel's start: the start surge error against the kinematic law's u_d(0)
     trial = PpcParams(**out, rho_u_0=10.0, rho_u_inf=round_sig(rho_u_inf, 2), l_u=out["l_o"])
     if trial.problems():
@@ -448,7 +448,7 @@ def ppc_rule(mission: Mission, noise: SensorNoise = REMUS_NOISE, u0: float | Non
     xi = (e_d0 - 0.5 * (out["rho_d_0"] + rho_low)) / (0.5 * (out["rho_d_0"] - rho_low))
     u_d0 = out["k_d"] * math.log((1 + xi) / (1 - xi))
     e_u0 = (V if u0 is None else u0) - u_d0
-    out.update({"rho_u_0": round_sig(start(e_u0, rho_u_inf), 2), "rho_u_inf": round_sig(rho_u_inf, 2),
+    out.update({"rho_u_0": float(round_sig(start(e_u0, rho_u_inf), 2)), "rho_u_inf": float(round_sig(rho_u_inf, 2)),
                 "l_u": out["l_o"]})
     return out
 
