@@ -147,3 +147,12 @@ def test_remus100_fins_holds_every_funnel_over_the_whole_mission(fmu_dir):
     assert max(peaks) < 1.0
     assert max(peaks) > 0.3                                     # the funnels do work: not trivially wide
     assert d["disturbance.current.y"][0] == pytest.approx(-0.4)
+
+
+def test_cosim_list_shows_both_remus_missions(capsys):
+    from cosim.cli import main as cli_main
+
+    assert cli_main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "remus100-fins-limit" in out and "rudder's limit" in out
+    assert "\nremus100-fins " in out
