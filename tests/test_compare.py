@@ -312,3 +312,21 @@ def test_perturbed_plants_are_the_slender_ones_of_the_campaigns_factors():
     corners = dict(cases)["masses x2, dampings x0.5"]
     assert corners["m_u"] == 430.0 and corners["m_v"] == 530.0 and corners["X_u"] == -35.0
     assert dict(cases)["N_r x2"] == {"N_r": -100.0}
+
+
+def test_plants_table_reports_time_saturated_and_the_model_error():
+    from cosim.compare.plants import markdown, row
+
+    m = {"t_end": 120.0, "samples": 10,
+         "funnel": {"held": False, "exits": {"d": 0, "o": 2, "t": 1}, "exits_above_rho_d": 0,
+                    "first_exit_time": {"d": None, "o": 3.0, "t": 1.5}},
+         "errors": {"e_d": {"rms_ss": 0.05, "peak_ss": 0.06}}, "iae_e_d": 100.0,
+         "effort": {w: {"int_abs": 1.0, "peak_abs": 2.0} for w in "XMN"},
+         "saturation_time": {"controller.sat.X": 0.0, "controller.sat.N": 0.25}}
+    r = {"plant": "nominal", "controller": "los-pid", "completed": True, **row(m)}
+    assert r["saturated_s"] == {"controller.sat.X": 0.0, "controller.sat.N": 0.25} and r["exits"] == 3
+    rec = {"scenario": "paper", "stop_time": 120.0, "step": 0.001, "steady_from": 105.9, "controllers": ["los-pid"],
+           "dropped": [], "rows": [r], "wall_time_s": 1.0, "workers": 1, "model_error": 0.2}
+    md = markdown(rec)
+    assert "(LOS-PID tuned on a nominal model +20% wrong)" in md
+    assert "| nominal | exit (3; 0) | 0.0500 / 0.0600 | 1, 1, 1 | sat.N 0.25 |" in md

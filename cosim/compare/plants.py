@@ -86,6 +86,7 @@ def row(m: Mapping[str, Any]) -> dict[str, Any]:
     for w, e in m["effort"].items():
         out[f"int_abs_{w}"] = e["int_abs"]
         out[f"peak_abs_{w}"] = e["peak_abs"]
+    out["saturated_s"] = dict(m.get("saturation_time") or {})
     return out
 
 
@@ -201,7 +202,8 @@ def markdown(rec: Mapping[str, Any]) -> str:
     plants = list(dict.fromkeys(r["plant"] for r in rec["rows"]))
     head = ["plant"]
     for k in ctrls:
-        head += [f"{k}: funnel (exits; e_d >= rho_d)", f"{k}: e_d RMS / peak [m]", f"{k}: int \\|X\\|, \\|M\\|, \\|N\\| dt"]
+        head += [f"{k}: funnel (exits; e_d >= rho_d)", f"{k}: e_d RMS / peak [m]", f"{k}: int \\|X\\|, \\|M\\|, \\|N\\| dt",
+                 f"{k}: saturated [s]"]
     err = rec.get("model_error", 0.0) or 0.0
     lines = [f"# {rec['scenario']}: perturbed slender plants, same gains"
              + (f" (LOS-PID tuned on a nominal model {err:+.0%} wrong)" if err else ""),
@@ -216,7 +218,7 @@ def markdown(rec: Mapping[str, Any]) -> str:
         for k in ctrls:
             r = by.get((p, k), {})
             if not r.get("completed", False) and "held" not in r:
-                cells += [f"failed: {r.get('failure', '?')[:60]}", "-", "-"]
+                cells += [f"failed: {r.get('failure', '?')[:60]}", "-", "-", "-"]
                 continue
             own = f" [{r['own_violations']}]" if "own_violations" in r else ""
             lost = "" if r.get("completed") else f", stopped at {_f(r.get('t_end'), '.1f')} s"
@@ -224,6 +226,8 @@ def markdown(rec: Mapping[str, Any]) -> str:
                          f"{r.get('exits_above_rho_d', '-')}){own}{lost}")
             cells.append(f"{_f(r.get('e_d_rms_ss'), '.4f')} / {_f(r.get('e_d_peak_ss'), '.4f')}")
             cells.append(", ".join(_f(r.get(f'int_abs_{w}'), '.4g') for w in "XMN"))
+            sat = {n.split(".", 1)[1]: v for n, v in (r.get("saturated_s") or {}).items() if v}
+            cells.append(", ".join(f"{n} {v:.2f}" for n, v in sat.items()) or ("0" if "saturated_s" in r else "-"))
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| controller | plants | completed | d, o, t funnels held | e_d < rho_d(t) throughout "
               "| own count 0 (PPC, six channels, every step) | e_d RMS < 0.1 m at steady state |",
