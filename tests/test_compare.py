@@ -178,7 +178,11 @@ def test_comparison_json_is_recomputed_from_the_recorded_rows(paper_out):
     assert rec["stop_time"] == PAPER_STOP
     ppc, los = rec["controllers"]["ppc"], rec["controllers"]["los-pid"]
     assert ppc["completed"] and los["completed"]
-    assert los["parameters"] == {}                        # LOS-PID on its nominal tuning
+    # LOS-PID tuned by its rule on the nominal torpedo: the tuning it always had (LosPidParams' defaults)
+    from auvppc.lospid import LosPidParams
+
+    assert los["parameters"] and all(v == getattr(LosPidParams(), k) for k, v in los["parameters"].items())
+    assert rec["model_error"] == 0.0
     assert ppc["parameters"]["rho_o_0"] == 0.8            # PPC on the scenario's
     assert rec["funnels"]["rho_o_0"] == 0.8 and rec["funnels"]["rho_low"] == 0.05
     # both start from the same state, so the same t = 0 errors
@@ -279,6 +283,24 @@ def test_bad_controller_list_is_a_usage_error(capsys):
     assert "choose from ppc, los-pid" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_bad_model_error_is_a_usage_error(capsys, value):
+    assert cli_main(["compare", "paper", "--model-error", value]) == 2
+    assert "--model-error" in capsys.readouterr().err
+
+
+def test_swap_with_a_tuning_sets_it_and_refuses_unknown_parameters(fmu_dir):
+    from cosim.compare.tuning import lospid_parameters
+
+    system = scenarios.load("remus100-fins", fmu_dir=fmu_dir)
+    tuned = lospid_parameters(system, 0.2)
+    los = swap_controller(system, "LosPidController", tuned)
+    assert controller_component(los).parameters == tuned
+    assert tuned["N_max"] < 5.0 and tuned["m_r"] > 8.0       # REMUS's fins; 20 % over its 7.45 kg m^2
+    with pytest.raises(ValueError, match="does not declare them"):
+        swap_controller(system, "LosPidController", {"k_d": 1.0})
+
+
 def test_perturbed_plants_are_the_slender_ones_of_the_campaigns_factors():
     """24 single scalings and 4 group corners of the 215-kg torpedo (m_u = 215, m_v = m_w = 265):
     only m_u x2 (430 > 265) and m_v, m_w x0.5 (132.5 < 215) leave the slender class."""
@@ -290,3 +312,21 @@ def test_perturbed_plants_are_the_slender_ones_of_the_campaigns_factors():
     corners = dict(cases)["masses x2, dampings x0.5"]
     assert corners["m_u"] == 430.0 and corners["m_v"] == 530.0 and corners["X_u"] == -35.0
     assert dict(cases)["N_r x2"] == {"N_r": -100.0}
+
+
+def test_plants_table_reports_time_saturated_and_the_model_error():
+    from cosim.compare.plants import markdown, row
+
+    m = {"t_end": 120.0, "samples": 10,
+         "funnel": {"held": False, "exits": {"d": 0, "o": 2, "t": 1}, "exits_above_rho_d": 0,
+                    "first_exit_time": {"d": None, "o": 3.0, "t": 1.5}},
+         "errors": {"e_d": {"rms_ss": 0.05, "peak_ss": 0.06}}, "iae_e_d": 100.0,
+         "effort": {w: {"int_abs": 1.0, "peak_abs": 2.0} for w in "XMN"},
+         "saturation_time": {"controller.sat.X": 0.0, "controller.sat.N": 0.25}}
+    r = {"plant": "nominal", "controller": "los-pid", "completed": True, **row(m)}
+    assert r["saturated_s"] == {"controller.sat.X": 0.0, "controller.sat.N": 0.25} and r["exits"] == 3
+    rec = {"scenario": "paper", "stop_time": 120.0, "step": 0.001, "steady_from": 105.9, "controllers": ["los-pid"],
+           "dropped": [], "rows": [r], "wall_time_s": 1.0, "workers": 1, "model_error": 0.2}
+    md = markdown(rec)
+    assert "(LOS-PID tuned on a nominal model +20% wrong)" in md
+    assert "| nominal | exit (3; 0) | 0.0500 / 0.0600 | 1, 1, 1 | sat.N 0.25 |" in md
