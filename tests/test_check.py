@@ -1,9 +1,12 @@
-"""``cosim.engine.check`` (``python -m cosim check``): the FMI 2.0
+"""``cosim.engine.check`` (``python -m cosim check``): the FMI
 co-simulation checklist on anyone's FMU.
 
 - Oracles: the toy FMUs of ``tests/toyfmus/broken/``, each broken in exactly
-  one documented way, must fail exactly the check that names the break, and
-  the compliant toy none.
+  one documented way, must fail exactly the check that names the break (a
+  ``fail`` where the check is required, a ``warn`` where it is advisory, so
+  ``--strict`` fails it), and the compliant toys none; a compliant toy that
+  integrates with an internal fixed step (h = inf never returns) only warns,
+  within the probe timeout.
 - The project's FMUs: this file is also where the pytest suite runs the
   checklist on all seven of them (one checklist, not two): each check is a
   test per FMU, which must pass or not apply, with their cross-check inputs
@@ -26,7 +29,8 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from cosim.engine.check import FAIL, NA, PASS, REGISTRY, SKIPPED, Options, OptionsError, check_fmus, select
+from cosim.engine.check import (ADVISORY, FAIL, NA, PASS, REGISTRY, REQUIRED, SKIPPED, WARN, Options, OptionsError,
+                                check_fmus, select)
 from cosim.engine.check.static import legality_problems, structure_problems
 
 HERE = Path(__file__).resolve().parent
@@ -34,7 +38,8 @@ BROKEN = HERE / "toyfmus" / "broken"
 REFERENCE = HERE / "reference"
 OPTS = dict(stop_time=0.5, step=0.01, lifecycles=10, warmup=3, jobs=2)
 
-#: toy -> the one check that must fail (the break each file's docstring names)
+#: toy -> the checks that must not pass (the break each file's docstring names): fail if required, warn if
+#: advisory
 EXPECTED = {
     "CheckToyGood": set(),
     "BrokenDependency": {"structure.feedthrough"},
@@ -49,6 +54,10 @@ EXPECTED = {
     "BrokenLogOnly": {"sequence.set_output", "sequence.set_fixed_parameter"},
     "BrokenSharedState": {"instances.two", "state.serialize", "reset.rerun"},
 }
+#: compliant toys beyond the control: built with these options, they may warn on these advisory checks only
+COMPLIANT = {"CheckToyFixedStep": ({"canHandleVariableCommunicationStepSize": False},
+                                   {"sequence.dostep_h_zero", "sequence.dostep_h_negative",
+                                    "sequence.dostep_h_nonfinite", "sequence.dostep_h_huge", "run.stop_time"})}
 
 
 @pytest.fixture(scope="session")
@@ -57,8 +66,9 @@ def broken_fmus(tmp_path_factory) -> dict[str, Path]:
 
     dest = tmp_path_factory.mktemp("broken")
     out = {}
-    for name in EXPECTED:
-        opts = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": name != "BrokenStateRestore"}
+    for name in [*EXPECTED, *COMPLIANT]:
+        opts = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": name != "BrokenStateRestore",
+                **COMPLIANT.get(name, ({}, ()))[0]}
         out[name] = Path(FmuBuilder.build_FMU(BROKEN / f"{name}.py", dest=dest,
                                               project_files=[BROKEN / "checktoy.py"], **opts))
     return out
@@ -75,9 +85,40 @@ def broken_report(broken_fmus):
 def test_each_broken_toy_fails_exactly_the_check_that_names_its_break(broken_report, name):
     f = broken_report[name]
     assert f.readable, f.error
-    failed = {c.id: o.evidence for c, o in f.results if o.status == FAIL}
-    assert set(failed) == EXPECTED[name], failed
+    bad = {c.id: (o.status, o.evidence) for c, o in f.results if o.status in (FAIL, WARN)}
+    assert set(bad) == EXPECTED[name], bad
+    for c, o in f.results:
+        if c.id in bad:   # a required check fails, an advisory one only warns
+            assert o.status == (FAIL if c.klass == REQUIRED else WARN), (c.id, o.status)
     assert len(f.results) == len(REGISTRY)
+
+
+def test_advisory_breaks_exit_0_and_fail_only_with_strict(broken_fmus):
+    """BrokenStopTime breaks an advisory check only: exit 0, and 1 with --strict; BrokenReset a required one."""
+    only = ["run.stop_time", "reset.rerun"]
+    lax = check_fmus([broken_fmus["BrokenStopTime"]], Options(**OPTS), only)
+    assert lax.fmus[0].status_of("run.stop_time") == WARN and lax.exit_status == 0
+    strict = check_fmus([broken_fmus["BrokenStopTime"]], Options(**OPTS, strict=True), only)
+    assert strict.exit_status == 1 and strict.fmus[0].failed() == ["run.stop_time"]
+    assert check_fmus([broken_fmus["BrokenReset"]], Options(**OPTS), only).exit_status == 1
+
+
+@pytest.fixture(scope="module")
+def fixed_step_report(broken_fmus):
+    return check_fmus([broken_fmus["CheckToyFixedStep"]], Options(**OPTS, probe_timeout=2.0))
+
+
+def test_a_compliant_fixed_step_fmu_only_warns_and_a_hang_costs_the_probe_timeout(fixed_step_report):
+    f = fixed_step_report.fmus[0]
+    assert fixed_step_report.exit_status == 0, f.failed()
+    warned = set(f.warned())
+    assert warned <= COMPLIANT["CheckToyFixedStep"][1], warned
+    o = dict((c.id, o) for c, o in f.results)
+    for c in ("sequence.dostep_h_nonfinite", "sequence.dostep_h_huge"):
+        assert o[c].status == WARN and "did not return within 2 s (--probe-timeout" in o[c].evidence, o[c].evidence
+        assert "fmi2DoStep" in o[c].call
+    assert o["steps.variable"].status == NA            # canHandleVariableCommunicationStepSize = false
+    assert o["run.start_values"].status == PASS
 
 
 def test_a_crash_is_a_failed_check_with_its_signal_and_call(broken_report):
@@ -152,8 +193,10 @@ def checklist(fmu_dir) -> dict:
 @pytest.mark.parametrize("check_id", sorted(REGISTRY))
 @pytest.mark.parametrize("model", OURS)
 def test_our_fmus_pass_the_checklist(checklist, model, check_id):
+    """Every required check, and every advisory one too: our FMUs' stronger guarantees (they refuse every
+    call out of order, every non-finite step and input) stay visible as advisory passes."""
     o = checklist[model][check_id]
-    assert o.status in (PASS, NA), f"{model} {check_id}: {o.status}: {o.evidence} [{o.call}]"
+    assert o.status in (PASS, NA), f"{model} {check_id} ({REGISTRY[check_id].klass}): {o.status}: {o.evidence} [{o.call}]"
 
 
 def test_the_checklist_ran_what_our_fmus_claim(checklist, fmu_models):
@@ -196,7 +239,7 @@ def test_the_checker_sets_parameters_and_refuses_unknown_ones(fmu_dir, tmp_path)
     only = ["crosscheck.reference"]
     assert check_fmus([fmu], Options(ref=str(ref)), only).fmus[0].status_of(only[0]) == PASS
     moved = check_fmus([fmu], Options(ref=str(ref), parameters={"radius": 49.0}), only).fmus[0]
-    assert moved.status_of(only[0]) == FAIL
+    assert moved.status_of(only[0]) == WARN             # the cross-check rules are not the standard: advisory
     assert "ref.x" in dict((c.id, o) for c, o in moved.results)[only[0]].evidence
     with pytest.raises(OptionsError, match="'pose.x' is not a parameter of"):
         check_fmus([fmu_dir / "PpcController.fmu"], Options(parameters={"pose.x": 1.0}), ["static.units"])
@@ -247,6 +290,15 @@ def test_the_registry_has_stable_sorted_ids_and_a_clause_each():
     ids = [c.id for c in checks]
     assert ids == sorted(ids) and len(ids) == len(set(ids)) >= 25
     assert all(c.clause.startswith(("FMI 2.0.4 §", "FMI Cross-Check")) for c in checks)
+    assert all(c.klass in (REQUIRED, ADVISORY) and c.quote for c in checks)
+    assert all(c.quote3 or c.na3 for c in checks), [c.id for c in checks if not (c.quote3 or c.na3)]
+    assert all(c.warn for c in checks if c.klass == ADVISORY)
+    # the reclassification of issue 19: what the standard leaves to the importer is advisory
+    for c in ("sequence.set_output", "sequence.set_fixed_parameter", "sequence.dostep_h_nonfinite", "run.stop_time",
+              "sequence.dostep_before_init", "sequence.enter_init_twice", "robust.nonfinite_inputs"):
+        assert REGISTRY[c].klass == ADVISORY, c
+    for c in ("run.start_values", "reset.rerun", "state.get_set", "static.structure", "structure.feedthrough"):
+        assert REGISTRY[c].klass == REQUIRED, c
     assert [c.id for c in select(["state"])] == ["state.get_set", "state.serialize"]
     with pytest.raises(ValueError, match="unknown check"):
         select(["no.such.check"])
@@ -263,10 +315,72 @@ def test_the_cli_writes_both_reports_and_returns_its_exit_status(broken_fmus, tm
                                                          "static.units", "static.validate", "static.variables"]
     md = (out / "report.md").read_text()
     assert md.count("| `") == 6 and "FMI 2.0.4 §2.1.6" in md
-    assert main(["check", str(broken_fmus["BrokenStopTime"]), "--only", "run.stop_time", "--stop-time", "0.2",
+    stop = [str(broken_fmus["BrokenStopTime"]), "--only", "run.stop_time", "--stop-time", "0.2", "--step", "0.01",
+            "--out", str(out)]
+    assert main(["check", *stop]) == 0                        # an advisory warn
+    assert main(["check", *stop, "--strict"]) == 1
+    assert main(["check", str(broken_fmus["BrokenReset"]), "--only", "reset.rerun", "--stop-time", "0.2",
                  "--step", "0.01", "--out", str(out)]) == 1
     not_fmu = tmp_path / "x.fmu"
     not_fmu.write_text("not a zip")
     assert main(["check", str(not_fmu), "--out", str(out)]) == 2
     assert "not a zip archive" in json.loads((out / "report.json").read_text())["fmus"][0]["error"]
     assert main(["check", str(broken_fmus["CheckToyGood"]), "--only", "nothing"]) == 2
+
+
+@pytest.mark.parametrize("args", [["--timeout", "0"], ["--timeout", "-1"], ["--timeout", "nan"],
+                                  ["--probe-timeout", "0"], ["--lifecycles", "-1"], ["--lifecycles", "0"],
+                                  ["--jobs", "0"]])
+def test_the_cli_refuses_options_that_measure_nothing(broken_fmus, tmp_path, capsys, args):
+    from cosim.cli import main
+
+    assert main(["check", str(broken_fmus["CheckToyGood"]), "--only", "run", "--out", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and args[0].lstrip("-").split("-")[0] in err[0], err
+
+
+def test_inputs_with_nan_are_refused_naming_the_file_and_row(broken_fmus, tmp_path, capsys):
+    from cosim.cli import main
+
+    csv = tmp_path / "in.csv"
+    csv.write_text("time,u,w\n0,1,0\n0.1,nan,0\n0.2,1,0\n")
+    assert main(["check", str(broken_fmus["CheckToyGood"]), "--only", "run", "--inputs", str(csv),
+                 "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert str(csv) in err and "row 3" in err and "u = nan" in err
+
+
+def test_crosscheck_files_beside_the_fmu_are_used_without_flags(broken_fmus, tmp_path):
+    """The FMI cross-check layout: <Model>.fmu with <Model>_ref.csv, _in.csv and _ref.opt beside it."""
+    import shutil
+
+    fmu = tmp_path / "CheckToyGood.fmu"
+    shutil.copy(broken_fmus["CheckToyGood"], fmu)
+    (tmp_path / "CheckToyGood_in.csv").write_text("time,u,w\n0,2,0\n1,2,0\n")
+    # x' = u = 2 by explicit Euler: x(t) = 2 t exactly on the grid; z = k u + w = 4
+    rows = "\n".join(f"{k / 10:.1f},{2 * k / 10:.1f},4" for k in range(11))
+    (tmp_path / "CheckToyGood_ref.csv").write_text("time,x,z\n" + rows + "\n")
+    (tmp_path / "CheckToyGood_ref.opt").write_text("StartTime,0\nStopTime,1\nStepSize,0.1\nRelTol,1e-6\n")
+    rep = check_fmus([fmu], Options(**OPTS), ["crosscheck.reference", "run.start_values"])
+    f = rep.fmus[0]
+    assert f.files["ref"].endswith("CheckToyGood_ref.csv") and f.files["inputs"].endswith("CheckToyGood_in.csv")
+    o = dict((c.id, o) for c, o in f.results)
+    assert o["crosscheck.reference"].status == PASS, o["crosscheck.reference"].evidence
+    assert "settings from CheckToyGood_ref.opt" in o["crosscheck.reference"].evidence
+    (tmp_path / "CheckToyGood_ref.csv").write_text("time,x,z\n" + rows.replace(",4", ",5") + "\n")
+    o = dict((c.id, o) for c, o in check_fmus([fmu], Options(**OPTS), ["crosscheck.reference"]).fmus[0].results)
+    assert o["crosscheck.reference"].status == WARN and "z:" in o["crosscheck.reference"].evidence
+
+
+def test_report_json_gives_each_check_its_class_clause_and_time(broken_fmus, tmp_path):
+    from cosim.engine.check import write_reports
+
+    rep = check_fmus([broken_fmus["CheckToyGood"]], Options(**OPTS), ["run.start_values", "sequence.set_output"])
+    pj, pm = write_reports(rep, tmp_path)
+    checks = json.loads(pj.read_text())["fmus"][0]["checks"]
+    assert {c["id"]: c["class"] for c in checks} == {"run.start_values": REQUIRED, "sequence.set_output": ADVISORY}
+    assert all(c["quote"] and c["seconds"] > 0 for c in checks)
+    md = pm.read_text()
+    assert md.index("### Required") < md.index("`run.start_values`") < md.index("### Advisory") \
+        < md.index("`sequence.set_output`")
+    assert "“fmi2OK – all well" in md

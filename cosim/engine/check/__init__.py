@@ -1,8 +1,10 @@
-"""``cosim.engine.check``: an FMI 2.0 co-simulation compliance checker for
+"""``cosim.engine.check``: an FMI co-simulation compliance checker for
 anyone's FMUs (``python -m cosim check FMU ...``).
 
 The checklist is data (:data:`REGISTRY`: :class:`Check` objects with a stable
-id, a title, the FMI 2.0.4 clause they test and an applicability predicate):
+id, a title, a class (required: a "shall" or "must" of the standard on the
+FMU's side; advisory: beyond the standard or the importer's duty, which only
+warns), the clauses they rest on, quoted, and an applicability predicate):
 
 - static (model description only, in this process): ``static.validate``,
   ``static.units``, ``static.variables``, ``static.structure``;
@@ -18,7 +20,7 @@ Library use::
 
     from cosim.engine.check import Options, check_fmus, write_reports
     report = check_fmus(["My.fmu"], Options(stop_time=1.0, step=0.01))
-    report.exit_status            # 0 all pass, 1 a check failed, 2 unreadable
+    report.exit_status            # 0 no required check failed, 1 one did, 2 unreadable
     write_reports(report, "out")  # report.json, report.md
 
 It imports nothing of the AUV project (``tests/test_layers.py``).
@@ -27,10 +29,11 @@ It imports nothing of the AUV project (``tests/test_layers.py``).
 from . import dynamic, sequence, static  # noqa: F401  (register the checks)
 from .cli import add_arguments, main
 from .model import FmuUnreadable, Options
-from .registry import FAIL, NA, PASS, REGISTRY, SKIPPED, STATUSES, Check, Outcome, select
+from .registry import (ADVISORY, CLASSES, FAIL, NA, PASS, REGISTRY, REQUIRED, SKIPPED, STATUSES, WARN, Check, Outcome,
+                       select)
 from .report import markdown, table, write_reports
 from .runner import FmuReport, OptionsError, Report, check_fmus
 
-__all__ = ["Check", "Outcome", "Options", "Report", "FmuReport", "REGISTRY", "STATUSES", "PASS", "FAIL", "SKIPPED",
-           "NA", "FmuUnreadable", "OptionsError", "check_fmus", "select", "write_reports", "markdown", "table",
+__all__ = ["Check", "Outcome", "Options", "Report", "FmuReport", "REGISTRY", "STATUSES", "PASS", "FAIL", "WARN",
+           "SKIPPED", "NA", "REQUIRED", "ADVISORY", "CLASSES", "FmuUnreadable", "OptionsError", "check_fmus", "select", "write_reports", "markdown", "table",
            "add_arguments", "main"]

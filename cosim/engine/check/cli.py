@@ -1,8 +1,9 @@
 """``check`` subcommand: ``add_arguments(parser)`` and ``main(args)`` for any
 argparse front end (the project's ``python -m cosim check`` uses them).
 
-Exit status: 0 if every check passed (or was skipped / not applicable), 1 if
-a check failed, 2 if an FMU (or an option file) cannot be read.
+Exit status: 0 if no required check failed (advisory checks may warn), 1 if
+a required check failed (or, with ``--strict``, an advisory one warned), 2
+if an FMU, an option or an option file cannot be used.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser, default_out: str | None = Non
     from .model import Options
 
     d = Options()
-    parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 co-simulation FMU(s) to check")
+    parser.add_argument("fmus", nargs="+", metavar="FMU", help="FMI 2.0 or 3.0 co-simulation FMU(s) to check")
     parser.add_argument("--out", default=default_out,
                         help="directory for report.json and report.md" + (f" (default: {default_out})"
                                                                           if default_out else ""))
@@ -36,7 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser, default_out: str | None = Non
                         help="set a parameter in initialization mode of every run (repeatable)")
     parser.add_argument("--ref", default=None, metavar="FILE.csv",
                         help="cross-check reference <Model>_ref.csv (with <Model>_ref.opt beside it)")
-    parser.add_argument("--timeout", type=float, default=d.timeout, help="seconds per child process")
+    parser.add_argument("--timeout", type=float, default=d.timeout,
+                        help=f"seconds any one child process may take (default {d.timeout:g})")
+    parser.add_argument("--probe-timeout", type=float, default=d.probe_timeout,
+                        help="seconds a probe that may hang (h = inf, calls out of order) may take; past it the "
+                             f"advisory check warns 'did not return' (default {d.probe_timeout:g})")
+    parser.add_argument("--strict", action="store_true",
+                        help="advisory checks count: a warn makes the exit status 1")
     parser.add_argument("--jobs", type=int, default=d.jobs, help="child processes at a time")
     parser.add_argument("--lifecycles", type=int, default=d.lifecycles, help="memory.lifecycles: lifecycles measured")
     parser.add_argument("--list", action="store_true", help="list the checks and exit")
@@ -51,7 +58,7 @@ def main(args: argparse.Namespace) -> int:
 
     if getattr(args, "list", False):
         for c in select():
-            print(f"{c.id:34s} {c.title}  [{c.clause}]")
+            print(f"{c.id:34s} {c.klass:9s} {c.title}  [{c.clause}]")
         return 0
     only = [s.strip() for s in args.only.split(",") if s.strip()] if args.only else None
     pairs = []
@@ -61,8 +68,13 @@ def main(args: argparse.Namespace) -> int:
             print(f"check: --set {item!r}: write NAME=VALUE, e.g. --set gm_tau=5", file=sys.stderr)
             return 2
         pairs.append((name.strip(), value.strip()))
-    opts = Options(stop_time=args.stop_time, step=args.step, inputs=args.inputs, ref=args.ref,
-                   timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles, parameters=tuple(pairs))
+    try:
+        opts = Options(stop_time=args.stop_time, step=args.step, inputs=args.inputs, ref=args.ref,
+                       timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles, parameters=tuple(pairs),
+                       probe_timeout=args.probe_timeout, strict=args.strict)
+    except ValueError as exc:
+        print(f"check: {exc}", file=sys.stderr)
+        return 2
     try:
         report = check_fmus(args.fmus, opts, only)
     except OptionsError as exc:

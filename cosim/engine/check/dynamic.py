@@ -12,6 +12,10 @@ Conventions of every body:
   is this check's failure; comparisons are bit for bit (NaN payloads
   included) unless a tolerance is stated;
 - nothing is called on an instance after ``fmi2Fatal``;
+- an FMU may end the simulation itself (fmi2Discard from ``fmi2DoStep``, then
+  ``fmi2GetBooleanStatus(fmi2Terminated)`` true; FMI 3.0: terminateSimulation):
+  the run ends there, the outputs up to it count, and a check that needs a
+  longer run is ``skipped`` saying so (:class:`Ended`), never failed;
 - an illegal call is *refused* when it returns fmi2Discard, fmi2Error or
   fmi2Fatal and the process survives (a later ``fmi2FreeInstance`` too); the
   note says when the status is not the one the standard names.
@@ -27,8 +31,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from .driver import DISCARD, ERROR, FATAL, OK, WARNING, Driver, Instance, status_name
+from . import clauses as Q
 from .model import Model, Options
-from .registry import FAIL, NA, PASS, SKIPPED, Check, Outcome, register
+from .registry import ADVISORY, FAIL, NA, PASS, REQUIRED, SKIPPED, Check, Outcome, register
 
 __all__ = ["BODIES", "Prereq", "Failed"]
 
@@ -42,6 +47,10 @@ class Prereq(Exception):
     def __init__(self, reason: str, call: str = ""):
         super().__init__(reason)
         self.reason, self.call = reason, call
+
+
+class Ended(Prereq):
+    """The FMU ended the simulation itself before the run this check needs was long enough: ``skipped``."""
 
 
 class Failed(Exception):
@@ -63,10 +72,36 @@ def _log(inst: Instance) -> str:
 
 # --------------------------------------------------------------------------- baseline helpers
 
+#: fmi2StatusKind values (FMI 2.0.4 §4.2.3)
+_LAST_SUCCESSFUL_TIME, _TERMINATED = 2, 3
+
+
+def orderly_end(inst: Instance, st: int, t0: float) -> Optional[float]:
+    """The time at which the FMU ended the simulation itself, if the ``fmi2DoStep(t0, ...)`` that returned
+    ``st`` was such an end (fmi2Discard and fmi2Terminated true), else None."""
+    from ctypes import byref, c_double, c_int
+
+    if st != DISCARD or inst.fatal:
+        return None
+    flag = c_int(0)
+    s = inst.call("fmi2GetBooleanStatus", c_int(_TERMINATED), byref(flag), show="fmi2Terminated")
+    if s > WARNING or not flag.value:
+        return None
+    t = c_double(t0)
+    s = inst.call("fmi2GetRealStatus", c_int(_LAST_SUCCESSFUL_TIME), byref(t), show="fmi2LastSuccessfulTime")
+    return float(t.value) if s <= WARNING and math.isfinite(t.value) else t0
+
+
+def _ended_text(inst: Instance, need: float) -> str:
+    return (f"the FMU ended the simulation itself at t = {inst.ended:g} s (fmi2DoStep returned fmi2Discard and "
+            f"fmi2Terminated is true: an orderly end, FMI 2.0.4 §4.2.3); this check needs a run to t = {need:g} s, "
+            f"so it is skipped")
+
 def start(drv: Driver, inst: Instance, stop_defined: bool = False, tol: float | None = None,
           t0: float | None = None, fail: type = Prereq) -> None:
     """setupExperiment, enterInitializationMode, inputs at t0, exitInitializationMode."""
     t0 = drv.start if t0 is None else t0
+    inst.ended = None
     for f in (lambda: inst.setup(t0, drv.stop if stop_defined else None, tol), inst.enter,
               lambda: inst.set(drv.init_values(t0)), inst.exit):
         st = f()
@@ -78,10 +113,19 @@ def start(drv: Driver, inst: Instance, stop_defined: bool = False, tol: float | 
 
 
 def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = None, fail: type = Prereq,
-          what: str = "the run") -> np.ndarray:
-    """Step through ``pts[k0] .. pts[k1]``; rows of outputs after each step (float64)."""
+          what: str = "the run", allow_end: bool = False) -> np.ndarray:
+    """Step through ``pts[k0] .. pts[k1]``; rows of outputs after each step (float64).
+
+    When the FMU ends the simulation itself (:func:`orderly_end`), ``inst.ended`` is its time and the rows
+    of the steps completed before it are returned if ``allow_end``; otherwise :class:`Ended` is raised
+    (the check is skipped: it needs a longer run).
+    """
     k1 = len(pts) - 1 if k1 is None else k1
     rows = []
+    if getattr(inst, "ended", None) is not None:
+        if allow_end:
+            return np.zeros((0, len(drv.outputs)))
+        raise Ended(_ended_text(inst, float(pts[k1])))
     for k in range(k0, k1):
         t0, t1 = float(pts[k]), float(pts[k + 1])
         if drv.signal:
@@ -91,7 +135,14 @@ def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = Non
                            _desc(inst, st))
         st = inst.step(t0, t1 - t0)
         if st > WARNING:
-            raise fail(f"{what}: {_desc(inst, st)} at t = {t0:g} s{_log(inst)}"
+            call = _desc(inst, st)
+            end = orderly_end(inst, st, t0)
+            if end is not None:
+                inst.ended = end
+                if allow_end:
+                    break
+                raise Ended(_ended_text(inst, float(pts[k1])), call)
+            raise fail(f"{what}: {call} at t = {t0:g} s{_log(inst)}"
                        + ("; see run.start_values" if fail is Prereq else ""), _desc(inst, st))
         st, row = inst.get(drv.outputs)
         if st > WARNING:
@@ -101,10 +152,10 @@ def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = Non
     return np.array(rows, dtype=np.float64).reshape(len(rows), len(drv.outputs))
 
 
-def baseline(drv: Driver, label: str, pts=None) -> tuple[Instance, np.ndarray]:
+def baseline(drv: Driver, label: str, pts=None, allow_end: bool = False) -> tuple[Instance, np.ndarray]:
     inst = drv.instance(label)
     start(drv, inst)
-    rows = steps(drv, inst, drv.points() if pts is None else pts)
+    rows = steps(drv, inst, drv.points() if pts is None else pts, allow_end=allow_end)
     return inst, rows
 
 
@@ -147,7 +198,7 @@ def _run_start_values(drv: Driver, extra: dict) -> Outcome:
     inst = drv.instance("run")
     start(drv, inst, fail=Failed)
     pts = drv.points()
-    rows = steps(drv, inst, pts, fail=Failed)
+    rows = steps(drv, inst, pts, fail=Failed, allow_end=True)
     real = [j for j, v in enumerate(drv.outputs) if v.type == "Real"]
     if real:
         bad = ~np.isfinite(rows[:, real])
@@ -162,6 +213,14 @@ def _run_start_values(drv: Driver, extra: dict) -> Outcome:
         raise Failed(f"fmi2Terminate after a normal run: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
     inst.free()
     moved = int(np.sum(np.ptp(rows, axis=0) > 0)) if rows.size else 0
+    if inst.ended is not None:
+        return Outcome(PASS, f"{len(rows)} steps from t = {drv.start:g} s all fmi2OK, every output finite, until the "
+                             f"FMU ended the simulation itself at t = {inst.ended:g} s (fmi2Discard with "
+                             f"fmi2Terminated: an orderly end, §4.2.3); {moved} of {len(drv.outputs)} outputs "
+                             f"change", "fmi2GetBooleanStatus(fmi2Terminated)",
+                       note="; ".join(x for x in (drv.note, f"checks that need a run past t = {inst.ended:g} s "
+                                                             f"are skipped") if x),
+                       details={"ended_at": inst.ended})
     return Outcome(PASS, f"{len(pts) - 1} steps from t = {drv.start:g} to {drv.stop:g} s "
                          f"(h = {drv.h:g} s) all fmi2OK, every output finite; {moved} of {len(drv.outputs)} "
                          f"outputs change", "fmi2DoStep", note=drv.note)
@@ -190,13 +249,13 @@ def _run_stop_time(drv: Driver, extra: dict) -> Outcome:
 @body("instances.two")
 def _instances_two(drv: Driver, extra: dict) -> Outcome:
     pts = drv.points()
-    solo, ref = baseline(drv, "solo", pts)
+    solo, ref = baseline(drv, "solo", pts, allow_end=True)
     _done(solo)
     a, b = drv.instance("A"), drv.instance("B")
     start(drv, a, fail=Failed)
     start(drv, b, fail=Failed)
     ra, rb = [], []
-    for k in range(len(pts) - 1):
+    for k in range(len(ref)):
         for inst, rows in ((b, rb), (a, ra)):
             rows.extend(steps(drv, inst, pts, k, k + 1, fail=Failed, what=f"instance {inst.name} interleaved"))
     for name, rows in (("A", ra), ("B", rb)):
@@ -206,22 +265,23 @@ def _instances_two(drv: Driver, extra: dict) -> Outcome:
                          "fmi2DoStep on two instances in turn")
     _done(a)
     _done(b)
-    return Outcome(PASS, f"two instances stepped in turn over {len(pts) - 1} steps equal a run alone, bit for bit",
-                   "fmi2Instantiate x 2", note=_weak(ref))
+    return Outcome(PASS, f"two instances stepped in turn over {len(ref)} steps equal a run alone, bit for bit"
+                         + (f" (the FMU ends the simulation itself at t = {solo.ended:g} s)" if solo.ended is not None
+                            else ""), "fmi2Instantiate x 2", note=_weak(ref))
 
 
 @body("reset.rerun")
 def _reset_rerun(drv: Driver, extra: dict) -> Outcome:
     pts = drv.points()
-    inst, ref = baseline(drv, "reset", pts)
-    half = (len(pts) - 1) // 2
+    inst, ref = baseline(drv, "reset", pts, allow_end=True)
+    half = max(1, len(ref) // 2) if len(ref) < len(pts) - 1 else (len(pts) - 1) // 2
     for how in ("at the end of a run, without fmi2Terminate", "after half a run and fmi2Terminate"):
         if how.startswith("after"):
             st = inst.reset()
             if st > WARNING:
                 raise Failed(f"fmi2Reset {how}: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
             start(drv, inst, fail=Failed)
-            steps(drv, inst, pts, 0, half, fail=Failed, what="the run after fmi2Reset")
+            steps(drv, inst, pts, 0, half, fail=Failed, what="the run after fmi2Reset", allow_end=True)
             st = inst.terminate()
             if st > WARNING:
                 raise Failed(f"fmi2Terminate after half a run: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
@@ -229,7 +289,7 @@ def _reset_rerun(drv: Driver, extra: dict) -> Outcome:
         if st > WARNING:
             raise Failed(f"fmi2Reset {how}: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
         start(drv, inst, fail=Failed)
-        rows = steps(drv, inst, pts, fail=Failed, what="the rerun after fmi2Reset")
+        rows = steps(drv, inst, pts, fail=Failed, what="the rerun after fmi2Reset", allow_end=True)
         d = bitwise_diff(rows, ref, drv, pts)
         if d:
             raise Failed(f"the rerun after fmi2Reset ({how}) differs from the first run: {d}", "fmi2Reset")
@@ -254,12 +314,13 @@ def _state_get_set(drv: Driver, extra: dict) -> Outcome:
     st, s = inst.get_state()
     if st > WARNING:
         raise Failed(f"fmi2GetFMUstate at t = {float(pts[k1]):g} s: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
-    first = steps(drv, inst, pts, k1)
+    first = steps(drv, inst, pts, k1, allow_end=True)
     for n in (1, 2):
         st = inst.set_state(s)
         if st > WARNING:
             raise Failed(f"fmi2SetFMUstate (restore #{n}): {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
-        again = steps(drv, inst, pts, k1, fail=Failed, what=f"the rerun after restore #{n}")
+        inst.ended = None
+        again = steps(drv, inst, pts, k1, fail=Failed, what=f"the rerun after restore #{n}", allow_end=True)
         d = bitwise_diff(again, first, drv, pts, k1)
         if d:
             raise Failed(f"after fmi2SetFMUstate to the state of t = {float(pts[k1]):g} s (restore #{n}) the rerun "
@@ -287,7 +348,7 @@ def _state_serialize(drv: Driver, extra: dict) -> Outcome:
     if st > WARNING or not blob:
         raise Failed(f"serializing the state: {_desc(inst, st)}, {len(blob)} bytes{_log(inst)}", _desc(inst, st))
     inst.free_state(s)
-    first = steps(drv, inst, pts, k1)
+    first = steps(drv, inst, pts, k1, allow_end=True)
     other = drv.instance("ser-other")
     start(drv, other, fail=Failed)
     for where, target in (("the same instance", inst), ("another instance that never stepped", other)):
@@ -300,7 +361,8 @@ def _state_serialize(drv: Driver, extra: dict) -> Outcome:
             raise Failed(f"fmi2SetFMUstate of the deserialized state in {where}: {_desc(target, st)}{_log(target)}",
                          _desc(target, st))
         target.free_state(s2)
-        again = steps(drv, target, pts, k1, fail=Failed, what=f"the rerun in {where}")
+        target.ended = None
+        again = steps(drv, target, pts, k1, fail=Failed, what=f"the rerun in {where}", allow_end=True)
         d = bitwise_diff(again, first, drv, pts, k1)
         if d:
             raise Failed(f"after deserializing the state of t = {float(pts[k1]):g} s into {where} the rerun "
@@ -509,7 +571,7 @@ def _memory_lifecycles(drv: Driver, extra: dict) -> Outcome:
     def cycle(k):
         inst = drv.instance(f"life{k}")
         start(drv, inst)
-        steps(drv, inst, pts)
+        steps(drv, inst, pts, allow_end=True)
         st = inst.terminate()
         if st > WARNING:
             raise Prereq(f"fmi2Terminate: {_desc(inst, st)}")
@@ -567,29 +629,43 @@ def _crosscheck(drv: Driver, extra: dict) -> Outcome:
     start(drv, inst, tol=tol, t0=t0, fail=Failed)
     st, row0 = inst.get(variables)
     rows = [row0]
+    ended = None
     for k in range(len(pts) - 1):
         if drv.signal:
             inst.set(drv.inputs_at(float(pts[k])))
         st = inst.step(float(pts[k]), float(pts[k + 1] - pts[k]))
         if st > WARNING:
+            ended = orderly_end(inst, st, float(pts[k]))
+            if ended is not None:
+                break
             raise Failed(f"the cross-check run: {_desc(inst, st)} at t = {float(pts[k]):g} s{_log(inst)}",
                          _desc(inst, st))
         st, row = inst.get(variables)
         rows.append(row)
     _done(inst)
     res = np.array(rows)
+    t_ref = np.asarray(ref[ref.dtype.names[0]], float)
+    keep_ref = np.ones(len(t_ref), bool)
+    if ended is not None:                       # an orderly end: the outputs up to it count
+        pts = pts[:len(rows)]
+        keep_ref = t_ref <= float(pts[-1]) + 1e-12 * max(1.0, abs(float(pts[-1])))
+        if len(pts) < 2 or keep_ref.sum() < 2:
+            raise Ended(f"the FMU ended the simulation itself at t = {ended:g} s, before two samples of the "
+                        f"reference could be compared")
     bad = []
     for j, n in enumerate(names):
-        y_ref = np.asarray(ref[n], dtype=float)
-        _, _, _, outliers = validate_signal(t=pts, y=res[:, j], t_ref=np.asarray(ref[ref.dtype.names[0]], float),
-                                            y_ref=y_ref)
+        y_ref = np.asarray(ref[n], dtype=float)[keep_ref]
+        _, _, _, outliers = validate_signal(t=pts, y=res[:, j], t_ref=t_ref[keep_ref], y_ref=y_ref)
         if np.sum(outliers):
             bad.append(f"{n}: {int(np.sum(outliers))} of {len(outliers)} samples outside the band")
     if bad:
         raise Failed("the rerun leaves the reference's epsilon band (fmpy.util.validate_signal): " + "; ".join(bad[:6]),
                      "fmi2DoStep (cross-check run)")
+    t_end = t1 if ended is None else float(pts[-1])
     return Outcome(PASS, f"{len(names)} signals of {os.path.basename(ref_path)} reproduced within fmpy's epsilon "
-                         f"band over [{t0:g}, {t1:g}] s at {h:g} s (settings from {src})", "fmi2DoStep (cross-check run)")
+                         f"band over [{t0:g}, {t_end:g}] s at {h:g} s (settings from {src})"
+                   + (f"; the FMU ended the simulation itself at t = {ended:g} s" if ended is not None else ""),
+                   "fmi2DoStep (cross-check run)")
 
 
 def grid_from(t0: float, t1: float, h: float):
@@ -605,32 +681,54 @@ def _flag(name: str, what: str):
 
 
 register(Check("run.start_values", "standalone run with start values: fmi2OK and finite outputs",
-               "FMI 2.0.4 §2.1.3 status codes, §4.2.2 fmi2DoStep"))
+               "FMI 2.0.4 §2.1.3 status codes, §4.2.2 fmi2DoStep, §4.2.3 fmi2Terminated", klass=REQUIRED,
+               quote=f"{Q.OK2}; {Q.TERMINATED2}", clause3="FMI 3.0 §2.2.3 status codes, §4.2.1 fmi3DoStep",
+               quote3=Q.OK3))
 register(Check("run.stop_time", "the stop time is hit exactly, a step past it is refused",
-               "FMI 2.0.4 §2.1.6 fmi2SetupExperiment (stopTimeDefined)"))
+               "FMI 2.0.4 §2.1.6 fmi2SetupExperiment (stopTimeDefined)", klass=ADVISORY, quote=Q.STOP2,
+               clause3="FMI 3.0 §2.3.2 fmi3EnterInitializationMode (stopTimeDefined)", quote3=Q.STOP3,
+               warn="the FMU accepted a step past the stopTime it was given (the clause's wording is the FMU's, "
+                    "but the importer broke its own promise first; see docs/check.md for why this is advisory)"))
 register(Check("instances.two", "two instances in one process, stepped in turn, equal a run alone bit for bit",
                "FMI 2.0.4 §4.3.1 canBeInstantiatedOnlyOncePerProcess",
                applies=lambda m, o: "canBeInstantiatedOnlyOncePerProcess is true"
-               if m.flags.get("canBeInstantiatedOnlyOncePerProcess") else None))
+               if m.flags.get("canBeInstantiatedOnlyOncePerProcess") else None,
+               klass=REQUIRED, quote=Q.MANY2, clause3="FMI 3.0 §2.3.1 fmi3InstantiateXXX", quote3=Q.MANY3))
 register(Check("reset.rerun", "fmi2Reset and a rerun equal the first run bit for bit",
-               "FMI 2.0.4 §2.1.6 fmi2Reset"))
+               "FMI 2.0.4 §2.1.6 fmi2Reset", klass=REQUIRED, quote=Q.RESET2, clause3="FMI 3.0 §2.3.1 fmi3Reset",
+               quote3=Q.RESET3))
 register(Check("state.get_set", "fmi2GetFMUstate / fmi2SetFMUstate round trip, bit for bit",
                "FMI 2.0.4 §2.1.8 FMU state (canGetAndSetFMUstate)",
-               applies=_flag("canGetAndSetFMUstate", "FMU state get/set")))
+               applies=_flag("canGetAndSetFMUstate", "FMU state get/set"), klass=REQUIRED, quote=Q.STATE2,
+               clause3="FMI 3.0 §2.2.6.4 FMU state (canGetAndSetFMUState)", quote3=Q.STATE3))
 register(Check("state.serialize", "serialized FMU state round trip into the same and another instance",
                "FMI 2.0.4 §2.1.8 FMU state serialization (canSerializeFMUstate)",
-               applies=_flag("canSerializeFMUstate", "state serialization")))
+               applies=_flag("canSerializeFMUstate", "state serialization"), klass=REQUIRED, quote=Q.SERIAL2,
+               clause3="FMI 3.0 §2.2.6.4 FMU state serialization (canSerializeFMUState)", quote3=Q.SERIAL3))
 register(Check("steps.variable", "variable communication steps agree with fixed steps",
                "FMI 2.0.4 §4.3.1 canHandleVariableCommunicationStepSize, §4.2.2 fmi2DoStep",
-               applies=_flag("canHandleVariableCommunicationStepSize", "variable communication steps")))
+               applies=_flag("canHandleVariableCommunicationStepSize", "variable communication steps"),
+               klass=REQUIRED, quote=f"{Q.DOSTEP2} {Q.VARIABLE_STEP2}",
+               clause3="FMI 3.0 §4.2.1 fmi3DoStep, canHandleVariableCommunicationStepSize",
+               quote3=Q.VARIABLE_STEP2.replace("fmi2", "fmi3")))
 register(Check("structure.feedthrough", "ModelStructure dependencies honest: outputs that respond to an input "
                "without doStep declare it", "FMI 2.0.4 §2.2.8 ModelStructure/Outputs dependencies",
-               applies=lambda m, o: None if m.inputs and m.outputs else "no inputs or no outputs"))
+               applies=lambda m, o: None if m.inputs and m.outputs else "no inputs or no outputs",
+               klass=REQUIRED, quote=Q.STRUCTURE2, clause3="FMI 3.0 §2.4.8 ModelStructure <Output dependencies>",
+               quote3=Q.STRUCTURE3))
 register(Check("robust.nonfinite_inputs", "NaN and +-inf inputs give a status, not a crash",
                "FMI 2.0.4 §2.1.3 status codes (fmi2Discard / fmi2Error for invalid values)",
-               applies=lambda m, o: None if any(v.type == "Real" for v in m.inputs) else "no Real inputs"))
+               applies=lambda m, o: None if any(v.type in ("Real", "Float64") for v in m.inputs) else "no Real inputs",
+               klass=ADVISORY, quote=Q.ROBUST, clause3="FMI 3.0 §2.2.3 status codes", quote3=Q.ROBUST,
+               warn="a non-finite input crashed the process or did not return; the standard does not say what an "
+                    "FMU does with one, but a master that forwards a NaN loses the run", probe=True))
 register(Check("memory.lifecycles", "bounded memory over repeated lifecycles",
-               "FMI 2.0.4 §2.1.5 fmi2FreeInstance releases all memory"))
+               "FMI 2.0.4 §2.1.5 fmi2FreeInstance releases all memory", klass=REQUIRED, quote=Q.FREE2,
+               clause3="FMI 3.0 §2.3.1 fmi3FreeInstance", quote3=Q.FREE3))
 register(Check("crosscheck.reference", "the FMI cross-check: rerun with _in.csv matches _ref.csv",
                "FMI Cross-Check rules (modelica/fmi-cross-check: _in.csv, _ref.csv, _ref.opt)",
-               missing_option=lambda m, o: None if o.ref else "no --ref given"))
+               missing_option=lambda m, o: None if o.ref else "no reference: give --ref, or put <Model>_ref.csv "
+                                                              "beside the FMU or in its archive",
+               klass=ADVISORY, quote=Q.CROSSCHECK, clause3="FMI Cross-Check rules (FMI 3.0)", quote3=Q.CROSSCHECK,
+               warn="the rerun leaves the reference's band: the FMU no longer reproduces the results it was "
+                    "distributed with (a regression, or settings that differ from _ref.opt)"))

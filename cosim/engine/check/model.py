@@ -46,7 +46,20 @@ class Options:
         must be a parameter of every FMU checked, each value of its type
         (Boolean: true/false/1/0).  Default: none, start values only.
     timeout
-        Wall-clock limit of one child process [s] (our choice: 120 s).
+        Wall-clock limit of any one child process [s] (our choice: 120 s);
+        must be finite and > 0.
+    probe_timeout
+        Wall-clock limit of a probe that may hang (a call the standard leaves
+        undefined: non-finite or huge steps, calls out of order) [s], and the
+        longest a resumable check may go without finishing a case (our
+        choice: 5 s); a probe past it is a warn "did not return within N s".
+    strict
+        Count advisory checks: a ``warn`` makes the exit status 1 (CLI
+        ``--strict``).
+    crosscheck_files
+        Look for ``<Model>_ref.csv``, ``_in.csv`` and ``_ref.opt`` beside each
+        FMU and inside its archive (the FMI cross-check layout) when ``ref`` /
+        ``inputs`` are not given (our choice: on).
     jobs
         Child processes run at the same time (our choice: 2).
     max_steps
@@ -70,11 +83,25 @@ class Options:
     warmup: int = 5
     memory_kb_per_lifecycle: float = 64.0
     parameters: tuple = ()
+    probe_timeout: float = 5.0
+    strict: bool = False
+    crosscheck_files: bool = True
 
     def __post_init__(self):
+        import math
+
         p = self.parameters
         pairs = p.items() if isinstance(p, Mapping) else p
         object.__setattr__(self, "parameters", tuple((str(k), v) for k, v in pairs))
+        for name in ("timeout", "probe_timeout"):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+                raise ValueError(f"{name.replace('_', '-')} = {x!r}: give a finite number of seconds > 0, "
+                                 f"e.g. --{name.replace('_', '-')} {120 if name == 'timeout' else 5}")
+        for name, low in (("lifecycles", 1), ("warmup", 0), ("jobs", 1), ("max_steps", 1)):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, int) or x < low:
+                raise ValueError(f"{name} = {x!r}: give a whole number >= {low}, e.g. --{name} {max(low, 10)}")
 
     def to_json(self) -> dict:
         d = dict(self.__dict__)
@@ -103,6 +130,10 @@ class Model:
     @property
     def name(self) -> str:
         return self.md.modelName
+
+    @property
+    def fmi_version(self) -> str:
+        return str(self.md.fmiVersion)
 
     @property
     def identifier(self) -> str:
@@ -197,8 +228,13 @@ def read_model(path: str | Path, unzip_dir: str | Path | None = None) -> Model:
         md = read_model_description(str(unzip_dir / "modelDescription.xml"), validate=False)
     except Exception as exc:  # fmpy raises several kinds
         raise FmuUnreadable(f"{p}: modelDescription.xml cannot be read: {exc}") from exc
-    if md.fmiVersion != "2.0":
-        raise FmuUnreadable(f"{p}: fmiVersion is {md.fmiVersion!r}; this checker tests FMI 2.0 only")
+    version = str(md.fmiVersion or "")
+    if version.startswith("1."):
+        raise FmuUnreadable(f"{p}: FMI {version}: the checker checks FMI 2.0 co-simulation FMUs (FMI 1.0 is not "
+                            f"checked)")
+    if version != "2.0":
+        raise FmuUnreadable(f"{p}: fmiVersion is {version!r}; the checker checks FMI 2.0 co-simulation FMUs")
     if md.coSimulation is None:
-        raise FmuUnreadable(f"{p}: no <CoSimulation> element; this checker tests co-simulation FMUs only")
+        what = "ModelExchange only" if md.modelExchange is not None else "no <CoSimulation> element"
+        raise FmuUnreadable(f"{p}: {what}: the checker checks co-simulation")
     return Model(p.resolve(), unzip_dir.resolve(), md, _flags(md.coSimulation))

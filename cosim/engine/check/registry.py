@@ -2,11 +2,15 @@
 check and FMU.
 
 A check has a stable id (``group.name``, the key of ``--only`` and of the
-reports), a title, the clause of the FMI 2.0.4 standard it tests, an
-applicability predicate on the model (capability flags, variables) and a body.
-Static bodies read the model description in the checker's own process (they
-run no FMU code, so they cannot crash it); every other body runs in a child
-process (:mod:`.runner`), where a crash is evidence.
+reports), a title, a class (:data:`REQUIRED`: a "shall" or "must" of the
+standard on the FMU's side, whose failure is non-compliance; :data:`ADVISORY`:
+robustness beyond the standard, or behaviour the standard leaves to the
+importer, whose failure is only a ``warn``), the clause of FMI 2.0.4 and of
+FMI 3.0 it rests on with the clause's words quoted, an applicability
+predicate on the model (capability flags, variables) and a body.  Static
+bodies read the model description in the checker's own process (they run no
+FMU code, so they cannot crash it); every other body runs in a child process
+(:mod:`.runner`), where a crash is evidence.
 """
 
 from __future__ import annotations
@@ -14,13 +18,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
-__all__ = ["Check", "Outcome", "PASS", "FAIL", "SKIPPED", "NA", "STATUSES", "REGISTRY", "register", "select"]
+__all__ = ["Check", "Outcome", "PASS", "FAIL", "WARN", "SKIPPED", "NA", "STATUSES", "REQUIRED", "ADVISORY",
+           "CLASSES", "REGISTRY", "register", "select"]
 
-PASS, FAIL, SKIPPED, NA = "pass", "fail", "skipped", "n/a"
-#: every status an outcome can have; "skipped": the check applies but could not
-#: run (a missing option, or the baseline run it builds on fails: see its
-#: evidence); "n/a": the FMU does not claim what the check tests.
-STATUSES = (PASS, FAIL, SKIPPED, NA)
+PASS, FAIL, WARN, SKIPPED, NA = "pass", "fail", "warn", "skipped", "n/a"
+#: every status an outcome can have; "fail": a required check failed (not
+#: compliant); "warn": an advisory check did not pass (never a failure unless
+#: ``--strict``); "skipped": the check applies but could not run (a missing
+#: option, the baseline run it builds on fails, or the FMU ended the
+#: simulation itself before the check's run was long enough: see its
+#: evidence); "n/a": the FMU does not claim what the check tests, or the check
+#: has no meaning in the FMU's FMI version.
+STATUSES = (PASS, FAIL, WARN, SKIPPED, NA)
+#: the two classes of verdict
+REQUIRED, ADVISORY = "required", "advisory"
+CLASSES = (REQUIRED, ADVISORY)
 
 
 @dataclass
@@ -70,7 +82,22 @@ class Check:
     title
         What is checked, in a few words.
     clause
-        The clause of the standard it tests, e.g. ``"FMI 2.0.4 §4.2.4 state machine"``.
+        The FMI 2.0.4 clause it rests on, e.g. ``"FMI 2.0.4 §4.2.4 state machine"``.
+    klass
+        :data:`REQUIRED` or :data:`ADVISORY`.
+    quote
+        The clause's words (FMI 2.0.4), quoted in report.md and docs/check.md.
+    clause3, quote3
+        The same for FMI 3.0 ("" where the check has no 3.0 meaning).
+    na3
+        Why the check has no meaning for an FMI 3.0 FMU (its outcome is then
+        ``n/a`` with this reason); None if it applies.
+    warn
+        What a ``warn`` of an advisory check means, in a sentence.
+    probe
+        True for a probe that may hang (a call the standard leaves undefined):
+        its child runs with ``Options.probe_timeout`` and a timeout is a
+        ``warn`` "did not return within N s".
     applies
         ``applies(model, options) -> None`` if the check applies, else the
         reason why not (the outcome is then ``n/a``, or ``skipped`` when
@@ -87,6 +114,21 @@ class Check:
     applies: Callable[[Any, Any], Optional[str]] = lambda model, opts: None
     static: Optional[Callable[[Any, Any], Outcome]] = None
     missing_option: Callable[[Any, Any], Optional[str]] = lambda model, opts: None
+    klass: str = REQUIRED
+    quote: str = ""
+    clause3: str = ""
+    quote3: str = ""
+    na3: Optional[str] = None
+    warn: str = ""
+    probe: bool = False
+
+    def __post_init__(self):
+        if self.klass not in CLASSES:
+            raise ValueError(f"check {self.id}: class {self.klass!r} is not one of {CLASSES}")
+        if not self.quote:
+            raise ValueError(f"check {self.id}: no quoted clause")
+        if self.klass == ADVISORY and not self.warn:
+            raise ValueError(f"check {self.id}: an advisory check must say what its warn means")
 
 
 #: id -> Check, filled by :func:`register` in .static and .dynamic.

@@ -11,10 +11,15 @@ the child's end:
 - no result and a positive return code: the process died (e.g. an abort in
   Python); the check fails with the stderr tail;
 - no answer within the timeout: the child is killed and the check fails,
-  naming the call in progress.
+  naming the call in progress; a *probe* (a call the standard leaves
+  undefined) runs with the short ``probe_timeout`` and its hang is a warn
+  "did not return within N s".
 
-``robust.nonfinite_inputs`` is resumable: after a fatal or a crash on one
-case, a new child continues with the next case, so every case is answered.
+An advisory check that does not pass is a ``warn``, never a ``fail``.
+``robust.nonfinite_inputs`` is resumable: after a fatal, a crash or a hang on
+one case, a new child continues with the next case, so every case is
+answered.  Cross-check files (``<Model>_ref.csv``, ``_in.csv``,
+``_ref.opt``) beside an FMU or inside its archive are used without flags.
 """
 
 from __future__ import annotations
@@ -31,10 +36,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Optional
 
+import dataclasses
+import math
+
 from . import dynamic, sequence, static  # noqa: F401  (register the checks)
 from .driver import read_trace, status_name
 from .model import FmuUnreadable, Model, Options, read_model
-from .registry import FAIL, NA, PASS, SKIPPED, Check, Outcome, select
+from .registry import ADVISORY, FAIL, NA, PASS, REQUIRED, SKIPPED, WARN, Check, Outcome, select
 
 __all__ = ["FmuReport", "Report", "check_fmus", "run_child", "OptionsError"]
 
@@ -53,6 +61,10 @@ class FmuReport:
     experiment: dict = field(default_factory=dict)
     flags: dict = field(default_factory=dict)
     results: list[tuple[Check, Outcome]] = field(default_factory=list)
+    strict: bool = False
+    fmi_version: str = ""
+    files: dict = field(default_factory=dict)
+    seconds: float = 0.0
 
     @property
     def readable(self) -> bool:
@@ -62,12 +74,20 @@ class FmuReport:
         return next(o.status for c, o in self.results if c.id == check_id)
 
     def failed(self) -> list[str]:
-        return [c.id for c, o in self.results if o.status == FAIL]
+        """Ids of the checks that make the exit status 1: required fails, and warns with ``strict``."""
+        bad = (FAIL, WARN) if self.strict else (FAIL,)
+        return [c.id for c, o in self.results if o.status in bad]
+
+    def warned(self) -> list[str]:
+        return [c.id for c, o in self.results if o.status == WARN]
 
     def to_json(self) -> dict:
-        return {"fmu": self.fmu, "model": self.model, "readable": self.readable, "error": self.error,
-                "experiment": self.experiment, "flags": self.flags,
-                "checks": [{"id": c.id, "title": c.title, "clause": c.clause, **o.to_json()}
+        return {"fmu": self.fmu, "model": self.model, "fmiVersion": self.fmi_version, "readable": self.readable,
+                "error": self.error, "experiment": self.experiment, "flags": self.flags,
+                "crosscheck_files": self.files, "seconds": round(self.seconds, 2),
+                "checks": [{"id": c.id, "title": c.title, "class": c.klass,
+                            "clause": c.clause3 if self.fmi_version.startswith("3") else c.clause,
+                            "quote": c.quote3 if self.fmi_version.startswith("3") else c.quote, **o.to_json()}
                            for c, o in self.results]}
 
 
@@ -79,7 +99,8 @@ class Report:
 
     @property
     def exit_status(self) -> int:
-        """0 if every check passed (or was skipped / n/a), 1 if one failed, 2 if an FMU cannot be read."""
+        """0 if no required check failed (advisories may warn, unless ``strict``), 1 if one failed, 2 if an
+        FMU cannot be read."""
         if any(not f.readable for f in self.fmus):
             return 2
         return 1 if any(f.failed() for f in self.fmus) else 0
@@ -88,7 +109,7 @@ class Report:
         import fmpy
 
         counts = {s: sum(1 for f in self.fmus for _, o in f.results if o.status == s)
-                  for s in (PASS, FAIL, SKIPPED, NA)}
+                  for s in (PASS, FAIL, WARN, SKIPPED, NA)}
         return {"checker": {"tool": "cosim.engine.check", "fmpy": fmpy.__version__, "python": sys.version.split()[0]},
                 "options": self.options.to_json(), "exit_status": self.exit_status, "counts": counts,
                 "seconds": round(self.seconds, 2), "fmus": [f.to_json() for f in self.fmus]}
@@ -150,13 +171,16 @@ def close_servers() -> None:
     _LOCAL.__dict__.clear()
 
 
-def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] = None,
-              ) -> tuple[Outcome, list[dict], bool]:
+def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] = None, probe: bool = False,
+              idle: Optional[float] = None) -> tuple[Outcome, list[dict], bool]:
     """Run one dynamic check in a child; ``(outcome, streamed cases, answered)``.
 
     ``answered`` is False when the child crashed, died or timed out (the
-    outcome then says so).
+    outcome then says so, and ``details["timed_out"]`` is set on a timeout).
+    A ``probe`` runs with ``opts.probe_timeout``; ``idle`` kills a child
+    whose streamed cases stop for that long.
     """
+    limit = min(opts.probe_timeout, opts.timeout) if probe else opts.timeout
     files = []
     for what in ("trace", "stderr", "result"):
         fd, f = tempfile.mkstemp(prefix=f"fmucheck-{what}-")
@@ -164,7 +188,7 @@ def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] 
         files.append(f)
     trace, errfile, resfile = files
     req = {"id": check_id, "fmu": str(model.path), "unzip": str(model.unzip_dir), "options": opts.to_json(),
-           "trace": trace, "stderr": errfile, "result": resfile, "extra": extra or {}, "timeout": opts.timeout}
+           "trace": trace, "stderr": errfile, "result": resfile, "extra": extra or {}, "timeout": limit, "idle": idle}
     t0 = time.perf_counter()
     try:
         ans = _server().run(req)
@@ -198,7 +222,9 @@ def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] 
     tail = " | ".join(err.strip().splitlines()[-4:])[-600:]
     rc = ans.get("rc")
     if ans.get("timed_out"):
-        o = Outcome(FAIL, f"no answer within {opts.timeout:g} s (killed); the call in progress: {last}", last)
+        what = "--probe-timeout" if probe or idle is not None else "--timeout"
+        o = Outcome(FAIL, f"did not return within {idle if idle is not None else limit:g} s ({what}; killed); "
+                          f"the call in progress: {last}", last, details={"timed_out": True})
     elif rc is not None and rc < 0:
         o = Outcome(FAIL, f"the FMU crashed the process with {_signal_name(rc)} during {last}"
                           + (f"; stderr: {tail}" if tail else ""), last)
@@ -217,7 +243,8 @@ def _nonfinite(model: Model, opts: Options) -> Outcome:
     crashes: list[str] = []
     first, t0 = 0, time.perf_counter()
     while first < len(cases):
-        o, streamed, answered = run_child("robust.nonfinite_inputs", model, opts, {"first_case": first})
+        o, streamed, answered = run_child("robust.nonfinite_inputs", model, opts, {"first_case": first},
+                                          idle=opts.probe_timeout)
         for c in streamed:
             done[c["case"]] = c
         if answered:
@@ -238,7 +265,7 @@ def _nonfinite(model: Model, opts: Options) -> Outcome:
     by = {}
     for c in done.values():
         if "crash" in c:
-            key = "crash"
+            key = "no return" if "did not return" in c["crash"] else "crash"
         elif c["set"] > 1:
             key = f"refused by fmi2SetReal ({status_name(c['set'])})"
         else:
@@ -249,7 +276,10 @@ def _nonfinite(model: Model, opts: Options) -> Outcome:
     note = (f"accepted with fmi2OK and non-finite outputs for inputs {propagated[:5]}" if propagated else "")
     details = {"cases": [done[k] for k in sorted(done)]}
     if crashes:
-        return Outcome(FAIL, f"{len(crashes)} of {len(cases)} cases crashed the process: " + "; ".join(crashes[:3]),
+        hung = sum(1 for c in crashes if "did not return" in c)
+        what = ("crashed the process" if not hung else "did not return" if hung == len(crashes)
+                else "crashed the process or did not return")
+        return Outcome(FAIL, f"{len(crashes)} of {len(cases)} cases {what}: " + "; ".join(crashes[:3]),
                        crashes[0].split(" during ")[-1] if " during " in crashes[0] else "",
                        note=note, details=details, seconds=seconds)
     return Outcome(PASS, f"{len(cases)} cases (each Real input = nan, inf, -inf after one step): {summary}; "
@@ -257,6 +287,16 @@ def _nonfinite(model: Model, opts: Options) -> Outcome:
 
 
 def _run_one(check: Check, model: Model, opts: Options) -> Outcome:
+    """The outcome of one check on one FMU; an advisory check's failure is a warn."""
+    o = _outcome(check, model, opts)
+    if check.klass == ADVISORY and o.status == FAIL and not o.evidence.startswith("checker error"):
+        o.status = WARN
+    return o
+
+
+def _outcome(check: Check, model: Model, opts: Options) -> Outcome:
+    if model.fmi_version.startswith("3") and check.na3:
+        return Outcome(NA, check.na3)
     reason = check.applies(model, opts)
     if reason:
         return Outcome(NA, reason)
@@ -273,7 +313,7 @@ def _run_one(check: Check, model: Model, opts: Options) -> Outcome:
         return o
     if check.id == "robust.nonfinite_inputs":
         return _nonfinite(model, opts)
-    return run_child(check.id, model, opts)[0]
+    return run_child(check.id, model, opts, probe=check.probe)[0]
 
 
 def _validate_options(model: Model, opts: Options) -> None:
@@ -291,8 +331,59 @@ def _validate_options(model: Model, opts: Options) -> None:
             InputSignal(model, opts.inputs)
         except (OSError, ValueError) as exc:
             raise OptionsError(f"--inputs {opts.inputs}: {exc}") from exc
+        bad = nonfinite_row(opts.inputs)
+        if bad:
+            raise OptionsError(f"--inputs {opts.inputs}: {bad}; an input file must hold finite values only "
+                               f"(robust.nonfinite_inputs probes non-finite inputs itself)")
     if opts.ref and not Path(opts.ref).is_file():
         raise OptionsError(f"--ref {opts.ref}: no such file")
+
+
+def nonfinite_row(csv: str | Path) -> str:
+    """"" if every value of the CSV is finite, else where the first non-finite one is (row 1 = the header)."""
+    from fmpy.util import read_csv
+
+    data = read_csv(str(csv))
+    for k, row in enumerate(data):
+        for name in data.dtype.names:
+            x = float(row[name])
+            if not math.isfinite(x):
+                return f"row {k + 2} (t = {float(row[data.dtype.names[0]])!r}) has {name} = {x!r}"
+    return ""
+
+
+#: where the FMI cross-check layout puts its files, relative to the archive's root
+_ARCHIVE_DIRS = ("", "documentation", "resources")
+
+
+def crosscheck_files(fmu: Path, model: Model) -> dict[str, str]:
+    """``{"ref": ..., "inputs": ..., "opt": ...}``: the FMI cross-check files of an FMU that exist.
+
+    Looked for beside the archive (``<dir>/<Model>_ref.csv`` with ``<Model>``
+    the file's stem, its model identifier or its model name), then inside the
+    extracted archive (its root, ``documentation/``, ``resources/``).
+    """
+    names = []
+    for n in (fmu.stem, model.identifier, model.name):
+        if n and n not in names:
+            names.append(n)
+    dirs = [fmu.parent] + [model.unzip_dir / d for d in _ARCHIVE_DIRS]
+    for d in dirs:
+        for n in names:
+            ref = d / f"{n}_ref.csv"
+            if ref.is_file():
+                out = {"ref": str(ref)}
+                for key, suffix in (("inputs", "_in.csv"), ("opt", "_ref.opt")):
+                    f = d / f"{n}{suffix}"
+                    if f.is_file():
+                        out[key] = str(f)
+                return out
+    for d in dirs:                            # inputs alone (no reference): still the FMU's own test inputs
+        for n in names:
+            f = d / f"{n}_in.csv"
+            if f.is_file():
+                return {"inputs": str(f)}
+    return {}
 
 
 def check_fmus(paths: list[str | Path], opts: Options = Options(), only: Optional[list[str]] = None,
@@ -328,25 +419,53 @@ def check_fmus(paths: list[str | Path], opts: Options = Options(), only: Optiona
     reports, jobs = [], []
     tmp = Path(tempfile.mkdtemp(prefix="fmucheck-"))
     for k, p in enumerate(paths):
-        rep = FmuReport(str(p))
+        rep = FmuReport(str(p), strict=opts.strict)
         reports.append(rep)
         try:
             model = read_model(p, tmp / f"{k}-{Path(p).stem}")
-            start, stop, step, note = model.experiment(opts)
         except FmuUnreadable as exc:
             rep.error = str(exc)
             continue
-        _validate_options(model, opts)
+        rep.fmi_version = model.fmi_version
+        fopts = opts
+        if opts.crosscheck_files and (opts.ref is None or opts.inputs is None):
+            found = crosscheck_files(Path(p), model)
+            use = {}
+            if opts.ref is None and "ref" in found:
+                use["ref"] = found["ref"]
+                rep.files["ref"] = found["ref"]
+                if "opt" in found:
+                    rep.files["opt"] = found["opt"]
+            if opts.inputs is None and "inputs" in found:
+                use["inputs"] = found["inputs"]
+                rep.files["inputs"] = found["inputs"]
+            fopts = dataclasses.replace(opts, **use) if use else opts
+        try:
+            start, stop, step, note = model.experiment(fopts)
+        except FmuUnreadable as exc:
+            rep.error = str(exc)
+            continue
+        if rep.files:
+            note = "; ".join(x for x in (note, "cross-check files used: " + ", ".join(
+                f"{Path(v).name}" for v in rep.files.values())) if x)
+        _validate_options(model, fopts)
         rep.model = model.name
         rep.flags = model.flags
         rep.experiment = {"start": start, "stop": stop, "step": step, "note": note}
         rep.results = [(c, None) for c in checks]
-        jobs += [(rep, i, c, model) for i, c in enumerate(checks)]
+        jobs += [(rep, i, c, model, fopts) for i, c in enumerate(checks)]
+
+    spans: dict[int, list[float]] = {}
 
     def work(job):
-        rep, i, c, model = job
-        o = _run_one(c, model, opts)
+        rep, i, c, model, fopts = job
+        t = time.perf_counter()
+        o = _run_one(c, model, fopts)
         rep.results[i] = (c, o)
+        with _LOCK:
+            span = spans.setdefault(id(rep), [t, t])
+            span[0], span[1] = min(span[0], t), max(span[1], time.perf_counter())
+            rep.seconds = span[1] - span[0]
         if progress:
             progress(rep.fmu, c, o)
 

@@ -2,6 +2,13 @@
 sequence from master to slave), each case a check of its own, each run in its
 own child process.
 
+Every case is *advisory*: FMI 2.0 puts no duty on the FMU to detect a call
+out of order, and FMI 3.0 (§2.2.3) asks for fmi3Error only when the FMU
+detects one; the precondition is the importer's.  A case whose call may never
+return (non-finite or huge steps, undefined calls) is a *probe*: it runs
+with the short ``--probe-timeout``, and a hang is a warn "did not return
+within N s".
+
 An illegal call passes when it is *refused*: a status of fmi2Discard,
 fmi2Error or fmi2Fatal, and the process survives it (and, unless the status
 was fatal, a following ``fmi2FreeInstance`` too).  The note records a status
@@ -24,8 +31,9 @@ import math
 from typing import Callable
 
 from .driver import DISCARD, ERROR, FATAL, WARNING, Driver, Instance, status_name
+from . import clauses as Q
 from .dynamic import BODIES, Failed, Prereq, _desc, _log, start, steps
-from .registry import PASS, Check, Outcome, register
+from .registry import ADVISORY, PASS, Check, Outcome, register
 
 __all__ = ["CASES"]
 
@@ -201,6 +209,16 @@ def _h_case(value: float, label: str):
     return f
 
 
+def _c_h_huge(drv):
+    """h = 1e300 is a legal step size when no stopTime is set: any status is an answer, a hang or a crash is not."""
+    inst = _stepping(drv)
+    st = inst.step(drv.start + drv.h, 1e300)
+    call = _desc(inst, st)
+    if not inst.fatal:
+        inst.free()
+    return Outcome(PASS, f"fmi2DoStep with communicationStepSize = 1e300 returned {status_name(st)}", call)
+
+
 def _c_unknown_vr(drv):
     inst = _stepping(drv)
     vr = max(v.valueReference for v in drv.model.md.modelVariables) + 1000
@@ -216,43 +234,77 @@ def _has_outputs(m, o):
     return None if m.outputs else "no outputs"
 
 
-#: id -> (title, clause, body, applies)
-CASES: dict[str, tuple[str, str, Callable, Callable]] = {
+_ALWAYS = lambda m, o: None  # noqa: E731
+#: FMI 2.0 puts no duty on the FMU to detect a call outside its state machine; FMI 3.0 asks for fmi3Error
+#: only *when* the FMU detects one (§2.2.3): so every case below is advisory
+MACHINE2 = ("Summary: the state machine of §4.2.4 lists the calls allowed in each state; the text puts on the FMU "
+            "no duty to detect a call outside it (a call out of order is the importer's error).")
+SET2 = ("Summary: fmi2SetXXX in step mode is for inputs and tunable parameters (§4.2.4 state machine, §2.2.7 "
+        f"causality); setting anything else is the importer's error. {Q.FIXED2}")
+SET3 = f"{Q.SET_EVENT3} {Q.FIXED3}"
+VR2 = ("Summary: the value references an importer passes to fmi2GetXXX are those of the model description "
+       "(§2.1.7); an undefined one is the importer's error.")
+DOSTEP3 = "FMI 3.0 §4.2.1 fmi3DoStep"
+WARN_MACHINE = ("the FMU accepted a call the importer must not make (or did not return): allowed by the standard, "
+                "but a faulty importer then runs on unnoticed")
+WARN_PROBE = ("the FMU accepted a step size the importer must not give, or did not return within the probe timeout "
+              "(an internal fixed-step integrator with h = inf never does): allowed, since the precondition "
+              "is the importer's")
+
+#: id -> (title, 2.0 clause, body, applies, 2.0 quote, 3.0 clause, 3.0 quote, n/a reason for 3.0, probe)
+CASES: dict[str, tuple] = {
     "sequence.dostep_before_init": ("fmi2DoStep before initialization is refused", STATE_MACHINE,
-                                    _c_dostep_before_init, lambda m, o: None),
+                                    _c_dostep_before_init, _ALWAYS, MACHINE2, "FMI 3.0 §2.2.3, §2.3 state machine",
+                                    Q.ERROR3, None, False),
     "sequence.dostep_in_init_mode": ("fmi2DoStep in initialization mode is refused", STATE_MACHINE,
-                                     _c_dostep_in_init, lambda m, o: None),
+                                     _c_dostep_in_init, _ALWAYS, MACHINE2, "FMI 3.0 §2.2.3, §2.3 state machine",
+                                     Q.ERROR3, None, False),
     "sequence.dostep_after_terminate": ("fmi2DoStep after fmi2Terminate is refused", STATE_MACHINE,
-                                        _c_dostep_after_terminate, lambda m, o: None),
+                                        _c_dostep_after_terminate, _ALWAYS, MACHINE2,
+                                        "FMI 3.0 §2.2.3, §2.3 state machine", Q.ERROR3, None, False),
     "sequence.enter_init_twice": ("a second fmi2EnterInitializationMode is refused", STATE_MACHINE,
-                                  _c_enter_twice, lambda m, o: None),
+                                  _c_enter_twice, _ALWAYS, MACHINE2, "FMI 3.0 §2.2.3, §2.3 state machine",
+                                  Q.ERROR3, None, False),
     "sequence.exit_init_before_enter": ("fmi2ExitInitializationMode before enter is refused", STATE_MACHINE,
-                                        _c_exit_before_enter, lambda m, o: None),
+                                        _c_exit_before_enter, _ALWAYS, MACHINE2,
+                                        "FMI 3.0 §2.2.3, §2.3 state machine", Q.ERROR3, None, False),
     "sequence.setup_after_init": ("fmi2SetupExperiment in step mode is refused", STATE_MACHINE,
-                                  _c_setup_after_init, lambda m, o: None),
+                                  _c_setup_after_init, _ALWAYS, MACHINE2, "", "",
+                                  "FMI 3.0 has no fmi3SetupExperiment: start, stop and tolerance are arguments of "
+                                  "fmi3EnterInitializationMode", False),
     "sequence.terminate_before_init": ("fmi2Terminate before initialization is refused", STATE_MACHINE,
-                                       _c_terminate_before_init, lambda m, o: None),
+                                       _c_terminate_before_init, _ALWAYS, MACHINE2,
+                                       "FMI 3.0 §2.2.3, §2.3 state machine", Q.ERROR3, None, False),
     "sequence.set_output": ("setting an output is refused", "FMI 2.0.4 §2.2.7 causality (fmi2SetXXX on "
-                            "inputs and parameters only), §4.2.4", _c_set_output, _has_outputs),
+                            "inputs and parameters only), §4.2.4", _c_set_output, _has_outputs, SET2,
+                            "FMI 3.0 §2.3 Step Mode, §2.4.7 causality", SET3, None, False),
     "sequence.set_fixed_parameter": ("setting a fixed parameter in step mode is refused",
                                      "FMI 2.0.4 §2.2.7 variability=fixed, §4.2.4", _c_set_fixed_parameter,
-                                     lambda m, o: None if _fixed_parameter(m) else "no fixed parameter"),
+                                     lambda m, o: None if _fixed_parameter(m) else "no fixed parameter", SET2,
+                                     "FMI 3.0 §2.3 Step Mode, §2.4.7 variability", SET3, None, False),
     "sequence.dostep_time_ahead": ("fmi2DoStep at a communication point ahead of the FMU's time is refused",
-                                   DO_STEP + " (tc_i+1 = tc_i + hc_i)", _c_time_ahead, lambda m, o: None),
+                                   DO_STEP + " (tc_i+1 = tc_i + hc_i)", _c_time_ahead, _ALWAYS, Q.DOSTEP2,
+                                   DOSTEP3, "", None, True),
     "sequence.dostep_time_back": ("fmi2DoStep from a communication point already passed is refused",
                                   DO_STEP + " (tc_i+1 = tc_i + hc_i; going back needs fmi2SetFMUstate)",
-                                  _c_time_back, lambda m, o: None),
+                                  _c_time_back, _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
     "sequence.dostep_h_zero": ("fmi2DoStep with h = 0 is refused", DO_STEP + " (hc_i > 0)", _h_case(0.0, "0"),
-                               lambda m, o: None),
+                               _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
     "sequence.dostep_h_negative": ("fmi2DoStep with h < 0 is refused", DO_STEP + " (hc_i > 0)",
-                                   _h_case(-0.01, "-0.01"), lambda m, o: None),
+                                   _h_case(-0.01, "-0.01"), _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
     "sequence.dostep_h_nonfinite": ("fmi2DoStep with h = inf is refused", DO_STEP + " (hc_i > 0, finite)",
-                                    _h_case(math.inf, "inf"), lambda m, o: None),
+                                    _h_case(math.inf, "inf"), _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
+    "sequence.dostep_h_huge": ("fmi2DoStep with h = 1e300 returns (any status)", DO_STEP + " (hc_i > 0)",
+                               _c_h_huge, _ALWAYS, Q.DOSTEP2, DOSTEP3, "",
+                               None, True),
     "sequence.unknown_value_reference": ("fmi2GetReal of an undefined value reference is refused",
                                          "FMI 2.0.4 §2.1.7 getting values (vr must be defined)",
-                                         _c_unknown_vr, lambda m, o: None),
+                                         _c_unknown_vr, _ALWAYS, VR2, "FMI 3.0 §2.2.6 getting values",
+                                         VR2.replace("fmi2", "fmi3"), None, True),
 }
 
-for _id, (_title, _clause, _f, _applies) in CASES.items():
+for _id, (_title, _clause, _f, _applies, _q2, _c3, _q3, _na3, _probe) in CASES.items():
     BODIES[_id] = (lambda f: (lambda drv, extra: f(drv)))(_f)
-    register(Check(_id, _title, _clause, applies=_applies))
+    register(Check(_id, _title, _clause, applies=_applies, klass=ADVISORY, quote=_q2, clause3=_c3,
+                   quote3=_q3 or _q2.replace("fmi2", "fmi3"), na3=_na3, probe=_probe,
+                   warn=WARN_PROBE if _probe and _id.startswith("sequence.dostep_h") else WARN_MACHINE))

@@ -5,7 +5,9 @@ once, then reads one JSON request per line on stdin.  For each it forks a
 child, which runs the check (:func:`.child.run_to_file`) and leaves with
 ``os._exit``; the server waits for it (killing it after the request's
 ``timeout``) and answers one JSON line ``{"rc": exit status or -signal,
-"timed_out": bool}``.  The server never loads an FMU itself, so every child
+"timed_out": bool}``.  A request with ``idle`` (a resumable check) is also
+killed when its result file has not grown for ``idle`` seconds: a case that
+hangs costs the probe timeout, not the whole budget.  The server never loads an FMU itself, so every child
 starts clean, in about 10 ms instead of 0.5 s of interpreter start-up.
 
 It is its own ``__main__`` (unlike multiprocessing's forkserver, which would
@@ -37,14 +39,25 @@ def serve() -> None:
             except OSError:
                 pass
             child.run_to_file(req)  # never returns
-        deadline = time.monotonic() + float(req.get("timeout", 120.0))
+        now = time.monotonic()
+        deadline = now + float(req.get("timeout", 120.0))
+        idle = req.get("idle")
+        size, grew = -1, now
         timed_out, status = False, None
         while True:
             done, st = os.waitpid(pid, os.WNOHANG)
             if done:
                 status = st
                 break
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if idle is not None:
+                try:
+                    n = os.stat(req["result"]).st_size
+                except OSError:
+                    n = -1
+                if n != size:
+                    size, grew = n, now
+            if now > deadline or (idle is not None and now - grew > float(idle)):
                 timed_out = True
                 os.kill(pid, signal.SIGKILL)
                 _, status = os.waitpid(pid, 0)

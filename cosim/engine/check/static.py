@@ -15,8 +15,9 @@ from __future__ import annotations
 
 from xml.etree import ElementTree as ET
 
+from . import clauses as Q
 from .model import Model, Options
-from .registry import FAIL, PASS, Check, Outcome, register
+from .registry import FAIL, PASS, REQUIRED, Check, Outcome, register
 
 __all__ = ["legality_problems", "structure_problems", "unit_problems", "VARIABILITY", "INITIAL"]
 
@@ -246,10 +247,15 @@ def _structure(model: Model, opts: Options) -> Outcome:
 
 
 register(Check("static.validate", "fmpy validate_fmu is clean",
-               "FMI 2.0.4 §2.2 model description schema, names, structure, start values", static=_validate))
+               "FMI 2.0.4 §2.2 model description schema, names, structure, start values", static=_validate,
+               klass=REQUIRED, quote=Q.MODEL_DESCRIPTION, clause3="FMI 3.0 §2.4 model description",
+               quote3=Q.MODEL_DESCRIPTION))
 register(Check("static.units", "units defined and consistent",
-               "FMI 2.0.4 §2.2.2 UnitDefinitions, §2.2.3 TypeDefinitions", static=_units))
+               "FMI 2.0.4 §2.2.2 UnitDefinitions, §2.2.3 TypeDefinitions", static=_units, klass=REQUIRED,
+               quote=Q.UNIT2, clause3="FMI 3.0 §2.4.3 UnitDefinitions, §2.4.4 TypeDefinitions", quote3=Q.UNIT2))
 register(Check("static.variables", "causality, variability, initial and start values",
-               "FMI 2.0.4 §2.2.7 table of causality/variability/initial", static=_variables))
+               "FMI 2.0.4 §2.2.7 table of causality/variability/initial", static=_variables, klass=REQUIRED,
+               quote=Q.TABLE2, clause3="FMI 3.0 §2.4.7 variable attributes (initial)", quote3=Q.TABLE3))
 register(Check("static.structure", "ModelStructure lists outputs, initial unknowns and dependencies",
-               "FMI 2.0.4 §2.2.8 ModelStructure", static=_structure))
+               "FMI 2.0.4 §2.2.8 ModelStructure", static=_structure, klass=REQUIRED, quote=Q.STRUCTURE2,
+               clause3="FMI 3.0 §2.4.8 ModelStructure", quote3=Q.STRUCTURE3))
