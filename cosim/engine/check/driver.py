@@ -1,4 +1,4 @@
-"""Child side: drive one FMU through raw FMI 2.0 calls that return a status.
+"""Child side: drive one FMU through raw FMI 2.0 or 3.0 calls that return a status.
 
 The FMI host layer (:mod:`cosim.engine.fmi`) loads the FMU, routes its log and refuses any call
 after fatal (:class:`AfterFatal`); this module adds what the checks need on top.  Every call goes
@@ -9,6 +9,13 @@ through :meth:`Instance.call`, which
   still knows which FMI call it was;
 - never raises on a status: it returns it (0 ok ... 4 fatal);
 - keeps the messages of status error or worse logged during the call.
+
+One :class:`Instance` API serves both versions (the checks never branch on
+it): ``setup`` keeps FMI 3.0's experiment for ``fmi3EnterInitializationMode``,
+``step`` returns the status and keeps 3.0's flags (terminateSimulation,
+earlyReturn, lastSuccessfulTime, eventEncountered) in ``last_step``, values
+are read and set as flat lists of scalars (3.0 arrays serialized row-major),
+and :meth:`Instance.end_time` says when the FMU ended the simulation itself.
 """
 
 from __future__ import annotations
@@ -22,15 +29,28 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
-from ..fmi import (DISCARD, ERROR, FATAL, OK, STATUS_NAMES, WARNING, AfterFatal, Library2, LoadError, LogSink,
-                   status_name)
-from .model import Model, Options, read_model
+from ..fmi import (DISCARD, ERROR, FATAL, OK, STATUS3_NAMES, STATUS_NAMES, WARNING, AfterFatal, Library2, Library3,
+                   LoadError, LogSink, StepResult)
+from ..fmi import status_name as _status_name2
+from .model import Model, Options, is_real, read_model, size
 
 __all__ = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "STATUS", "AfterFatal", "LoadError", "Driver", "Instance",
            "InputSignal", "grid", "parameter_values", "status_name"]
 
 STATUS = STATUS_NAMES
 TRACE_BYTES = 1024
+#: the FMI major version of the FMU this (child) process drives: status names follow it
+_VERSION = ["2"]
+#: fmi2StatusKind values (FMI 2.0.4 §4.2.3)
+_LAST_SUCCESSFUL_TIME, _TERMINATED = 2, 3
+
+
+def status_name(s: int | None, version: str | None = None) -> str:
+    """``fmi2OK`` ... or ``fmi3OK`` ... (``version`` default: the FMU this process drives)."""
+    v = (version or _VERSION[0])[:1]
+    if v == "3" and s is not None and 0 <= s < len(STATUS3_NAMES):
+        return STATUS3_NAMES[s]
+    return _status_name2(s) if s is not None else "no status"
 #: Log messages kept per instance.
 _KEEP = 200
 
@@ -77,13 +97,16 @@ class InputSignal:
         if unknown:
             raise ValueError(f"{csv}: columns {unknown} are not inputs of {model.name} "
                              f"(its inputs: {list(inputs)[:20]})")
+        arrays = [n for n in names[1:] if size(inputs[n]) != 1]
+        if arrays:
+            raise ValueError(f"{csv}: columns {arrays} are array inputs; an input file gives scalar inputs only")
         self.t = np.asarray(data[names[0]], dtype=float)
         self.cols = [(inputs[n], np.asarray(data[n], dtype=float)) for n in names[1:]]
 
     def __call__(self, t: float) -> dict:
         out = {}
         for v, y in self.cols:
-            if v.type == "Real":
+            if is_real(v):
                 out[v.name] = float(np.interp(t, self.t, y))
             else:
                 k = max(0, int(np.searchsorted(self.t, t, side="right")) - 1)
@@ -111,9 +134,11 @@ def parameter_values(model: Model, pairs) -> dict:
                              + f"; its parameters: {near or params[:10]}")
         text = str(value).strip()
         try:
-            if v.type == "Real":
+            if size(v) != 1:
+                raise ValueError(f"{name} is an array; --set gives scalar parameters only")
+            if is_real(v):
                 out[name] = float(text)
-            elif v.type in ("Integer", "Enumeration"):
+            elif v.type in ("Integer", "Enumeration") or v.type.startswith(("Int", "UInt")):
                 out[name] = int(text)
             elif v.type == "Boolean":
                 if text.lower() not in ("true", "false", "1", "0"):
@@ -141,22 +166,46 @@ def grid(start: float, stop: float, h: float, variable_ok: bool = True) -> np.nd
 
 # --------------------------------------------------------------------------- instances
 
-class Instance:
-    """One FMI 2.0 co-simulation instance of a :class:`Driver`'s FMU (a host-layer
-    :class:`~cosim.engine.fmi.Instance2` with the trace and the per-call error messages)."""
+def _kind3(v) -> str:
+    """The fmi3Get/Set suffix of a variable's type (Enumeration is Int64, FMI 3.0 §2.4.7.5)."""
+    return "Int64" if v.type == "Enumeration" else v.type
 
-    def __init__(self, driver: "Driver", name: str):
+
+def _kind2(v) -> str:
+    return "Integer" if v.type == "Enumeration" else v.type
+
+
+class Instance:
+    """One FMI 2.0 or 3.0 co-simulation instance of a :class:`Driver`'s FMU (a host-layer
+    :class:`~cosim.engine.fmi.Instance2` / ``Instance3`` with the trace and the per-call error messages).
+
+    Parameters
+    ----------
+    event_mode
+        FMI 3.0: instantiate with ``eventModeUsed`` (only where the FMU declares ``hasEventMode``).
+    """
+
+    def __init__(self, driver: "Driver", name: str, event_mode: bool = False):
         self.driver = driver
         self.name = name
+        self.v3 = driver.v3
+        self.p = "fmi3" if self.v3 else "fmi2"
         self.last = ""
-        #: messages of status fmi2Error or worse the FMU logged during the last call
+        #: FMI 3.0: the flags of the last fmi3DoStep; FMI 2.0: a StepResult with the status only
+        self.last_step = StepResult(OK)
+        #: the time at which the FMU ended the simulation itself (set by the checks' run helpers)
+        self.ended: float | None = None
+        #: messages of status error or worse the FMU logged during the last call
         self.logged_errors: list[str] = []
-        self.driver.trace.write(f"fmi2Instantiate({name!r})")
+        call = "fmi3InstantiateCoSimulation" if self.v3 else "fmi2Instantiate"
+        self.driver.trace.write(f"{call}({name!r})")
         try:
-            self.host = driver.lib.instantiate(name, driver.sink)
+            if self.v3:
+                self.host = driver.lib.instantiate(name, driver.sink, event_mode=event_mode)
+            else:
+                self.host = driver.lib.instantiate(name, driver.sink)
         except LoadError:
-            raise LoadError("fmi2Instantiate", f"fmi2Instantiate({name!r}) returned NULL; "
-                            f"log: {self.log_tail()}") from None
+            raise LoadError(call, f"{call}({name!r}) returned NULL; log: {self.log_tail()}") from None
         self.c = self.host.handle
 
     @property
@@ -169,88 +218,12 @@ class Instance:
 
     # -- raw calls
     def call(self, fname: str, *args, show: str = "") -> int:
-        if self.host.fatal:
-            raise AfterFatal(f"{self.name}: {fname} after fmi2Fatal")
-        self.last = f"{fname}({show})" if show else f"{fname}()"
-        self.driver.trace.write(f"{self.name}: {self.last}")
-        before = self.host.errors_logged()
-        st = self.host.call(fname, *args)
-        n = self.host.errors_logged() - before
-        self.logged_errors = self.errors[-n:] if n > 0 else []
-        return st
+        return self._traced(fname, show, lambda: self.host.call(fname, *args))
 
-    def setup(self, start: float, stop: float | None = None, tol: float | None = None) -> int:
-        return self.call("fmi2SetupExperiment", tol is not None, tol or 0.0, start, stop is not None,
-                         stop if stop is not None else 0.0, show=f"start={start:g}, stop={stop}")
-
-    def enter(self) -> int:
-        return self.call("fmi2EnterInitializationMode")
-
-    def exit(self) -> int:
-        return self.call("fmi2ExitInitializationMode")
-
-    def step(self, t: float, h: float) -> int:
-        return self.call("fmi2DoStep", c_double(t), c_double(h), 1, show=f"{t:.9g}, {h:.9g}")
-
-    def terminate(self) -> int:
-        return self.call("fmi2Terminate")
-
-    def reset(self) -> int:
-        return self.call("fmi2Reset")
-
-    def free(self) -> None:
-        """fmi2FreeInstance, unless the instance returned fatal (then it is leaked on purpose)."""
-        if not self.host.freed and not self.host.fatal:
-            self.driver.trace.write(f"{self.name}: fmi2FreeInstance()")
-        self.host.free()
-
-    # -- values
-    def set(self, values: Mapping[str, Any]) -> int:
-        """Set variables by name; the worst status wins."""
-        worst = OK
-        groups: dict[str, tuple[list, list]] = {}
-        for n, val in values.items():
-            v = self.driver.vars[n]
-            kind = "Integer" if v.type == "Enumeration" else v.type
-            vrs, vals = groups.setdefault(kind, ([], []))
-            vrs.append(v.valueReference)
-            vals.append(val)
-        for kind, (vrs, vals) in groups.items():
-            ctype = {"Real": c_double, "Integer": c_int, "Boolean": c_int}[kind]
-            conv = {"Real": float, "Integer": int, "Boolean": lambda x: 1 if x else 0}[kind]
-            show = ", ".join(f"{self.driver.names[(kind, vr)]}={val!r}" for vr, val in zip(vrs, vals))[:300]
-            st = self.call(f"fmi2Set{kind}", (c_uint * len(vrs))(*vrs), len(vrs),
-                           (ctype * len(vrs))(*map(conv, vals)), show=show)
-            worst = max(worst, st)
-            if st >= FATAL:
-                break
-        return worst
-
-    def get(self, variables: Sequence) -> tuple[int, list[float]]:
-        """``(worst status, values as floats)`` of model variables (fmpy ScalarVariable objects)."""
-        out: list[float] = [math.nan] * len(variables)
-        worst = OK
-        groups: dict[str, list[tuple[int, int]]] = {}
-        for i, v in enumerate(variables):
-            kind = "Integer" if v.type == "Enumeration" else v.type
-            groups.setdefault(kind, []).append((i, v.valueReference))
-        for kind, items in groups.items():
-            ctype = {"Real": c_double, "Integer": c_int, "Boolean": c_int}[kind]
-            vrs = (c_uint * len(items))(*[vr for _, vr in items])
-            buf = (ctype * len(items))()
-            st = self.call(f"fmi2Get{kind}", vrs, len(items), buf, show=f"{len(items)} values")
-            worst = max(worst, st)
-            if st >= FATAL:
-                break
-            for (i, _), x in zip(items, buf):
-                out[i] = float(x)
-        return worst, out
-
-    # -- FMU state (the host layer's calls, traced here)
     def _traced(self, fname: str, show: str, thunk: Callable[[], Any]) -> Any:
         if self.host.fatal:
-            raise AfterFatal(f"{self.name}: {fname} after fmi2Fatal")
-        self.last = f"{fname}({show})"
+            raise AfterFatal(f"{self.name}: {fname} after {self.p}Fatal")
+        self.last = f"{fname}({show})" if show else f"{fname}()"
         self.driver.trace.write(f"{self.name}: {self.last}")
         before = self.host.errors_logged()
         out = thunk()
@@ -258,20 +231,152 @@ class Instance:
         self.logged_errors = self.errors[-n:] if n > 0 else []
         return out
 
+    def setup(self, start: float, stop: float | None = None, tol: float | None = None) -> int:
+        if self.v3:   # FMI 3.0 has no setupExperiment: the experiment goes to fmi3EnterInitializationMode
+            return self.host.setup(start, stop, tol)
+        return self.call("fmi2SetupExperiment", tol is not None, tol or 0.0, start, stop is not None,
+                         stop if stop is not None else 0.0, show=f"start={start:g}, stop={stop}")
+
+    def enter(self) -> int:
+        if self.v3:
+            tol, start, stop = self.host._experiment
+            return self._traced("fmi3EnterInitializationMode", f"start={start:g}, stop={stop}",
+                                self.host.enter_initialization)
+        return self.call("fmi2EnterInitializationMode")
+
+    def exit(self) -> int:
+        if self.v3:
+            return self._traced("fmi3ExitInitializationMode", "", self.host.exit_initialization)
+        return self.call("fmi2ExitInitializationMode")
+
+    def step(self, t: float, h: float) -> int:
+        if self.v3:
+            self.last_step = self._traced("fmi3DoStep", f"{t:.9g}, {h:.9g}", lambda: self.host.do_step(t, h))
+            return self.last_step.status
+        st = self.call("fmi2DoStep", c_double(t), c_double(h), 1, show=f"{t:.9g}, {h:.9g}")
+        self.last_step = StepResult(st)
+        return st
+
+    def end_time(self, st: int, t0: float, t1: float) -> Optional[float]:
+        """The time at which the FMU ended the simulation itself with the step ``[t0, t1]`` just made (status
+        ``st``), else None: FMI 2.0 fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) true (its
+        fmi2LastSuccessfulTime, §4.2.3); FMI 3.0 terminateSimulation (its lastSuccessfulTime)."""
+        from ctypes import byref
+
+        if self.host.fatal:
+            return None
+        if self.v3:
+            r = self.last_step
+            if not r.terminate or st > DISCARD:
+                return None
+            t = r.last_time
+            return float(t) if math.isfinite(t) else (t1 if st <= WARNING else t0)
+        if st != DISCARD:
+            return None
+        flag = c_int(0)
+        s = self.call("fmi2GetBooleanStatus", c_int(_TERMINATED), byref(flag), show="fmi2Terminated")
+        if s > WARNING or not flag.value:
+            return None
+        t = c_double(t0)
+        s = self.call("fmi2GetRealStatus", c_int(_LAST_SUCCESSFUL_TIME), byref(t), show="fmi2LastSuccessfulTime")
+        return float(t.value) if s <= WARNING and math.isfinite(t.value) else t0
+
+    def terminate(self) -> int:
+        return self._traced(f"{self.p}Terminate", "", self.host.terminate)
+
+    def reset(self) -> int:
+        return self._traced(f"{self.p}Reset", "", self.host.reset)
+
+    def free(self) -> None:
+        """FreeInstance, unless the instance returned fatal (then it is leaked on purpose)."""
+        if not self.host.freed and not self.host.fatal:
+            self.driver.trace.write(f"{self.name}: {self.p}FreeInstance()")
+        self.host.free()
+
+    # -- values
+    def set(self, values: Mapping[str, Any]) -> int:
+        """Set variables by name (an array variable takes a sequence, row-major); the worst status wins."""
+        worst = OK
+        groups: dict[str, tuple[list, list, list]] = {}
+        for n, val in values.items():
+            v = self.driver.vars[n]
+            kind = _kind3(v) if self.v3 else _kind2(v)
+            vrs, vals, shown = groups.setdefault(kind, ([], [], []))
+            vrs.append(v.valueReference)
+            vals.extend(val if isinstance(val, (list, tuple)) else [val])
+            shown.append(f"{n}={val!r}")
+        for kind, (vrs, vals, shown) in groups.items():
+            show = ", ".join(shown)[:300]
+            if self.v3:
+                conv = float if kind.startswith("Float") else bool if kind == "Boolean" else int
+                setter = getattr(self.host, f"set_{kind.lower()}")
+                st = self._traced(f"fmi3Set{kind}", show, lambda: setter(vrs, [conv(x) for x in vals]))
+            else:
+                ctype = {"Real": c_double, "Integer": c_int, "Boolean": c_int}[kind]
+                conv = {"Real": float, "Integer": int, "Boolean": lambda x: 1 if x else 0}[kind]
+                st = self.call(f"fmi2Set{kind}", (c_uint * len(vrs))(*vrs), len(vrs),
+                               (ctype * len(vals))(*map(conv, vals)), show=show)
+            worst = max(worst, st)
+            if st >= FATAL:
+                break
+        return worst
+
+    def get(self, variables: Sequence) -> tuple[int, list[float]]:
+        """``(worst status, values as floats)`` of model variables (fmpy ModelVariable objects), one value per
+        scalar (an array variable gives its elements, row-major)."""
+        sizes = [size(v) for v in variables]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int) if variables else np.zeros(1, int)
+        out: list[float] = [math.nan] * int(offsets[-1])
+        worst = OK
+        groups: dict[str, list[int]] = {}
+        for i, v in enumerate(variables):
+            groups.setdefault(_kind3(v) if self.v3 else _kind2(v), []).append(i)
+        for kind, items in groups.items():
+            vrs = [variables[i].valueReference for i in items]
+            n = sum(sizes[i] for i in items)
+            if self.v3:
+                getter = getattr(self.host, f"get_{kind.lower()}")
+                st, vals = self._traced(f"fmi3Get{kind}", f"{len(items)} variables", lambda: getter(vrs, n))
+            else:
+                ctype = {"Real": c_double, "Integer": c_int, "Boolean": c_int}[kind]
+                buf = (ctype * n)()
+                st = self.call(f"fmi2Get{kind}", (c_uint * n)(*vrs), n, buf, show=f"{n} values")
+                vals = list(buf)
+            worst = max(worst, st)
+            if st >= FATAL:
+                break
+            k = 0
+            for i in items:
+                for j in range(sizes[i]):
+                    out[int(offsets[i]) + j] = float(vals[k])
+                    k += 1
+        return worst, out
+
+    def get_undefined(self, vr: int) -> int:
+        """Get a value reference the model does not define (a probe): the status."""
+        if self.v3:
+            return self._traced("fmi3GetFloat64", f"vr={vr} (not in the model)",
+                                lambda: self.host.get_float64([vr])[0])
+        buf = (c_double * 1)()
+        return self.call("fmi2GetReal", (c_uint * 1)(vr), 1, buf, show=f"vr={vr} (not in the model)")
+
+    # -- FMU state (the host layer's calls, traced here)
     def get_state(self) -> tuple[int, c_void_p]:
-        return self._traced("fmi2GetFMUstate", "", self.host.get_state)
+        return self._traced(f"{self.p}GetFMU{'State' if self.v3 else 'state'}", "", self.host.get_state)
 
     def set_state(self, s: c_void_p) -> int:
-        return self._traced("fmi2SetFMUstate", "", lambda: self.host.set_state(s))
+        return self._traced(f"{self.p}SetFMU{'State' if self.v3 else 'state'}", "", lambda: self.host.set_state(s))
 
     def free_state(self, s: c_void_p) -> int:
-        return self._traced("fmi2FreeFMUstate", "", lambda: self.host.free_state(s))
+        return self._traced(f"{self.p}FreeFMU{'State' if self.v3 else 'state'}", "", lambda: self.host.free_state(s))
 
     def serialize(self, s: c_void_p) -> tuple[int, bytes]:
-        return self._traced("fmi2SerializeFMUstate", "", lambda: self.host.serialize(s))
+        return self._traced(f"{self.p}SerializeFMU{'State' if self.v3 else 'state'}", "",
+                            lambda: self.host.serialize(s))
 
     def deserialize(self, blob: bytes) -> tuple[int, c_void_p]:
-        return self._traced("fmi2DeSerializeFMUstate", f"{len(blob)} bytes", lambda: self.host.deserialize(blob))
+        name = "fmi3DeserializeFMUState" if self.v3 else "fmi2DeSerializeFMUstate"
+        return self._traced(name, f"{len(blob)} bytes", lambda: self.host.deserialize(blob))
 
     # -- log
     def log_tail(self, n: int = 5) -> list[str]:
@@ -300,11 +405,11 @@ class Driver:
         self.options = options
         self.model = read_model(fmu, unzip_dir)
         md = self.model.md
+        self.v3 = self.model.v3
+        _VERSION[0] = "3" if self.v3 else "2"
         self.vars = {v.name: v for v in md.modelVariables}
-        self.names = {("Integer" if v.type == "Enumeration" else v.type, v.valueReference): v.name
-                      for v in md.modelVariables}
         self.trace.write("load the shared library")
-        self.lib = Library2(self.model.unzip_dir, md)
+        self.lib = (Library3 if self.v3 else Library2)(self.model.unzip_dir, md)
         self.f = self.lib.functions
         #: the log of every instance of this driver (the most recent messages of each)
         self.sink = LogSink(keep=_KEEP)
@@ -313,12 +418,16 @@ class Driver:
         self.signal: Optional[Callable[[float], dict]] = InputSignal(self.model, options.inputs) \
             if options.inputs else None
         self.outputs = self.model.outputs
+        #: one name per scalar of the outputs (``name[i]`` for array elements, 0-based row-major)
+        self.columns = [v.name if size(v) == 1 else f"{v.name}[{i}]" for v in self.outputs for i in range(size(v))]
+        #: True per column of a floating-point output
+        self.real_columns = [is_real(v) for v in self.outputs for _ in range(size(v))]
         self.parameters = parameter_values(self.model, options.parameters)
         self._count = 0
 
-    def instance(self, label: str) -> Instance:
+    def instance(self, label: str, event_mode: bool = False) -> Instance:
         self._count += 1
-        return Instance(self, f"{self.model.identifier}-{label}-{self._count}")
+        return Instance(self, f"{self.model.identifier}-{label}-{self._count}", event_mode=event_mode)
 
     def points(self, h: float | None = None) -> np.ndarray:
         return grid(self.start, self.stop, h or self.h, self.variable_ok)

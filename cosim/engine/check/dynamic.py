@@ -30,9 +30,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .driver import DISCARD, ERROR, FATAL, OK, WARNING, Driver, Instance, status_name
 from . import clauses as Q
-from .model import Model, Options
+from .driver import DISCARD, ERROR, FATAL, OK, WARNING, Driver, Instance, status_name
+from .model import Model, Options, is_real, size
 from .registry import ADVISORY, FAIL, NA, PASS, REQUIRED, SKIPPED, Check, Outcome, register
 
 __all__ = ["BODIES", "Prereq", "Failed"]
@@ -72,30 +72,11 @@ def _log(inst: Instance) -> str:
 
 # --------------------------------------------------------------------------- baseline helpers
 
-#: fmi2StatusKind values (FMI 2.0.4 §4.2.3)
-_LAST_SUCCESSFUL_TIME, _TERMINATED = 2, 3
-
-
-def orderly_end(inst: Instance, st: int, t0: float) -> Optional[float]:
-    """The time at which the FMU ended the simulation itself, if the ``fmi2DoStep(t0, ...)`` that returned
-    ``st`` was such an end (fmi2Discard and fmi2Terminated true), else None."""
-    from ctypes import byref, c_double, c_int
-
-    if st != DISCARD or inst.fatal:
-        return None
-    flag = c_int(0)
-    s = inst.call("fmi2GetBooleanStatus", c_int(_TERMINATED), byref(flag), show="fmi2Terminated")
-    if s > WARNING or not flag.value:
-        return None
-    t = c_double(t0)
-    s = inst.call("fmi2GetRealStatus", c_int(_LAST_SUCCESSFUL_TIME), byref(t), show="fmi2LastSuccessfulTime")
-    return float(t.value) if s <= WARNING and math.isfinite(t.value) else t0
-
-
 def _ended_text(inst: Instance, need: float) -> str:
-    return (f"the FMU ended the simulation itself at t = {inst.ended:g} s (fmi2DoStep returned fmi2Discard and "
-            f"fmi2Terminated is true: an orderly end, FMI 2.0.4 §4.2.3); this check needs a run to t = {need:g} s, "
-            f"so it is skipped")
+    how = ("fmi3DoStep returned terminateSimulation = true: an orderly end, FMI 3.0 §4.2.1" if inst.v3 else
+           "fmi2DoStep returned fmi2Discard and fmi2Terminated is true: an orderly end, FMI 2.0.4 §4.2.3")
+    return (f"the FMU ended the simulation itself at t = {inst.ended:g} s ({how}); this check needs a run to "
+            f"t = {need:g} s, so it is skipped")
 
 def start(drv: Driver, inst: Instance, stop_defined: bool = False, tol: float | None = None,
           t0: float | None = None, fail: type = Prereq) -> None:
@@ -116,7 +97,7 @@ def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = Non
           what: str = "the run", allow_end: bool = False) -> np.ndarray:
     """Step through ``pts[k0] .. pts[k1]``; rows of outputs after each step (float64).
 
-    When the FMU ends the simulation itself (:func:`orderly_end`), ``inst.ended`` is its time and the rows
+    When the FMU ends the simulation itself (:meth:`.driver.Instance.end_time`), ``inst.ended`` is its time and the rows
     of the steps completed before it are returned if ``allow_end``; otherwise :class:`Ended` is raised
     (the check is skipped: it needs a longer run).
     """
@@ -134,9 +115,13 @@ def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = Non
                 raise fail(f"{what}: setting the inputs at t = {t0:g} s: {_desc(inst, st)}{_log(inst)}",
                            _desc(inst, st))
         st = inst.step(t0, t1 - t0)
+        call = _desc(inst, st)
+        if inst.last_step.early_return:
+            raise fail(f"{what}: fmi3DoStep returned earlyReturn = true at t = {t0:g} s, but the instance was "
+                       f"created with earlyReturnAllowed = false (FMI 3.0 §2.3.1: only then may fmi3DoStep return "
+                       f"early)", call)
+        end = inst.end_time(st, t0, t1)
         if st > WARNING:
-            call = _desc(inst, st)
-            end = orderly_end(inst, st, t0)
             if end is not None:
                 inst.ended = end
                 if allow_end:
@@ -149,7 +134,13 @@ def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = Non
             raise fail(f"{what}: reading the outputs at t = {t1:g} s: {_desc(inst, st)}{_log(inst)}",
                        _desc(inst, st))
         rows.append(row)
-    return np.array(rows, dtype=np.float64).reshape(len(rows), len(drv.outputs))
+        if end is not None:              # FMI 3.0: the step completed and the FMU asks to stop here
+            inst.ended = end
+            if allow_end:
+                break
+            if k + 1 < k1:
+                raise Ended(_ended_text(inst, float(pts[k1])), call)
+    return np.array(rows, dtype=np.float64).reshape(len(rows), len(drv.columns))
 
 
 def baseline(drv: Driver, label: str, pts=None, allow_end: bool = False) -> tuple[Instance, np.ndarray]:
@@ -168,7 +159,7 @@ def bitwise_diff(a: np.ndarray, b: np.ndarray, drv: Driver, pts, k0: int = 0) ->
     if not d.any():
         return ""
     i, j = np.argwhere(d)[0]
-    return (f"{int(d.sum())} values differ; first {drv.outputs[j].name} at t = {float(pts[k0 + i + 1]):g} s: "
+    return (f"{int(d.sum())} values differ; first {drv.columns[j]} at t = {float(pts[k0 + i + 1]):g} s: "
             f"{float(a[i, j])!r} != {float(b[i, j])!r}")
 
 
@@ -199,31 +190,34 @@ def _run_start_values(drv: Driver, extra: dict) -> Outcome:
     start(drv, inst, fail=Failed)
     pts = drv.points()
     rows = steps(drv, inst, pts, fail=Failed, allow_end=True)
-    real = [j for j, v in enumerate(drv.outputs) if v.type == "Real"]
-    if real:
+    real = [j for j, r in enumerate(drv.real_columns) if r]
+    if real and rows.size:
         bad = ~np.isfinite(rows[:, real])
         if bad.any():
             i, jj = np.argwhere(bad)[0]
-            v = drv.outputs[real[jj]]
-            raise Failed(f"output {v.name} = {float(rows[i, real[jj]])!r} at t = {float(pts[i + 1]):g} s although "
-                         f"fmi2DoStep and fmi2GetReal returned fmi2OK ({int(bad.sum())} non-finite values)",
-                         f"fmi2GetReal after fmi2DoStep({float(pts[i]):.9g}, {float(pts[i + 1] - pts[i]):.9g})")
+            name = drv.columns[real[jj]]
+            p = inst.p
+            raise Failed(f"output {name} = {float(rows[i, real[jj]])!r} at t = {float(pts[i + 1]):g} s although "
+                         f"{p}DoStep and {p}Get{'Float64' if inst.v3 else 'Real'} returned {status_name(0)} "
+                         f"({int(bad.sum())} non-finite values)",
+                         f"{p}Get after {p}DoStep({float(pts[i]):.9g}, {float(pts[i + 1] - pts[i]):.9g})")
     st = inst.terminate()
     if st > WARNING:
         raise Failed(f"fmi2Terminate after a normal run: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
     inst.free()
     moved = int(np.sum(np.ptp(rows, axis=0) > 0)) if rows.size else 0
-    if inst.ended is not None:
+    if inst.ended is not None and len(rows) < len(pts) - 1:
         return Outcome(PASS, f"{len(rows)} steps from t = {drv.start:g} s all fmi2OK, every output finite, until the "
-                             f"FMU ended the simulation itself at t = {inst.ended:g} s (fmi2Discard with "
-                             f"fmi2Terminated: an orderly end, §4.2.3); {moved} of {len(drv.outputs)} outputs "
+                             f"FMU ended the simulation itself at t = {inst.ended:g} s (an orderly end: "
+                             f"{'terminateSimulation' if inst.v3 else 'fmi2Discard with fmi2Terminated'}); "
+                             f"{moved} of {len(drv.columns)} output values "
                              f"change", "fmi2GetBooleanStatus(fmi2Terminated)",
                        note="; ".join(x for x in (drv.note, f"checks that need a run past t = {inst.ended:g} s "
                                                              f"are skipped") if x),
                        details={"ended_at": inst.ended})
     return Outcome(PASS, f"{len(pts) - 1} steps from t = {drv.start:g} to {drv.stop:g} s "
-                         f"(h = {drv.h:g} s) all fmi2OK, every output finite; {moved} of {len(drv.outputs)} "
-                         f"outputs change", "fmi2DoStep", note=drv.note)
+                         f"(h = {drv.h:g} s) all {status_name(0)}, every output finite; {moved} of "
+                         f"{len(drv.columns)} output values change", f"{inst.p}DoStep", note=drv.note)
 
 
 @body("run.stop_time")
@@ -391,7 +385,7 @@ def _steps_variable(drv: Driver, extra: dict) -> Outcome:
     + atol, d1 = |y_h - y_h/2|) and the partition must agree with the finest
     grid within 3 d1 + atol: for a method of order p >= 1 its error is at most
     err(h) <= 2 d1 plus err(h/4) <= d1/2.  atol = 1e-9 (1 + max |y|)."""
-    real = [j for j, v in enumerate(drv.outputs) if v.type == "Real"]
+    real = [j for j, r in enumerate(drv.real_columns) if r]
     finals = {}
     for div in (1, 2, 4):
         inst, rows = baseline(drv, f"h{div}", drv.points(drv.h / div))
@@ -419,7 +413,7 @@ def _steps_variable(drv: Driver, extra: dict) -> Outcome:
     y1, y2, y4, yv = finals[1], finals[2], finals[4], rows[-1, real]
     atol = 1e-9 * scale
     d1, d2, dv = _dist(y1, y2), _dist(y2, y4), _dist(yv, y4)
-    names = [drv.outputs[j].name for j in real]
+    names = [drv.columns[j] for j in real]
     for j, n in enumerate(names):
         if not d2[j] <= 1.5 * d1[j] + atol[j]:
             raise Failed(f"{n} at t = {drv.stop:g} s does not converge as the step shrinks: h {float(y1[j])!r}, h/2 "
@@ -439,7 +433,7 @@ def _steps_variable(drv: Driver, extra: dict) -> Outcome:
 def _perturbed(v, x: float):
     if v.type == "Boolean":
         return not bool(x)
-    if v.type in ("Integer", "Enumeration"):
+    if not is_real(v):
         return int(x) + 1
     return x + 0.01 * (1.0 + abs(x))
 
@@ -465,11 +459,13 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
     if bitwise_diff(np.array([base2]), np.array([base]), drv, pts):
         return Outcome(SKIPPED, "two reads of the outputs without a call in between differ: cannot probe", inst.last)
     undeclared, seen, over = [], {}, []
+    owner = [v.name for v in drv.outputs for _ in range(size(v))]
     for v in drv.model.inputs:
-        st, (x,) = inst.get([v])
+        st, xs = inst.get([v])
         if st > WARNING:
             raise Failed(f"reading input {v.name} in step mode: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
-        st = inst.set({v.name: _perturbed(v, x)})
+        x = xs[0] if len(xs) == 1 else list(xs)
+        st = inst.set({v.name: [_perturbed(v, e) for e in x] if isinstance(x, list) else _perturbed(v, x)})
         if st > WARNING:
             raise Failed(f"setting input {v.name} in step mode: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
         call = inst.last
@@ -478,7 +474,7 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
             raise Failed(f"reading the outputs after setting input {v.name} (legal in FMI 2.0 step mode): "
                          f"{_desc(inst, st)}{_log(inst)}", _desc(inst, st))
         now = np.array(now)
-        moved = [o.name for o, a, b in zip(drv.outputs, now, base) if np.float64(a).tobytes() != np.float64(b).tobytes()]
+        moved = sorted({o for o, a, b in zip(owner, now, base) if np.float64(a).tobytes() != np.float64(b).tobytes()})
         seen[v.name] = moved
         for o in moved:
             if deps.get(o) is not None and v.name not in deps[o]:
@@ -521,7 +517,7 @@ def _emit(tag: str, payload: dict) -> None:
 
 
 def nonfinite_cases(model: Model) -> list[tuple[str, float]]:
-    return [(v.name, x) for v in model.inputs if v.type == "Real" for x in (math.nan, math.inf, -math.inf)]
+    return [(v.name, x) for v in model.inputs if is_real(v) for x in (math.nan, math.inf, -math.inf)]
 
 
 @body("robust.nonfinite_inputs")
@@ -539,7 +535,8 @@ def _robust_nonfinite(drv: Driver, extra: dict) -> Outcome:
         start(drv, inst)
         steps(drv, inst, pts, 0, 1)
         drv.trace.write(f"case {k}: set")
-        st_set = inst.set({name: bad})
+        n = size(drv.vars[name])
+        st_set = inst.set({name: bad if n == 1 else [bad] * n})
         rec = {"case": k, "input": name, "value": repr(bad), "set": st_set, "step": None, "finite": None}
         if st_set <= WARNING:
             rec["step"] = st = inst.step(float(pts[1]), float(pts[min(2, len(pts) - 1)] - pts[1]) or drv.h)
@@ -635,7 +632,7 @@ def _crosscheck(drv: Driver, extra: dict) -> Outcome:
             inst.set(drv.inputs_at(float(pts[k])))
         st = inst.step(float(pts[k]), float(pts[k + 1] - pts[k]))
         if st > WARNING:
-            ended = orderly_end(inst, st, float(pts[k]))
+            ended = inst.end_time(st, float(pts[k]), float(pts[k + 1]))
             if ended is not None:
                 break
             raise Failed(f"the cross-check run: {_desc(inst, st)} at t = {float(pts[k]):g} s{_log(inst)}",

@@ -103,17 +103,51 @@ class Options:
         return d
 
 
+#: FMI 3.0 numeric types (FMI 3.0 §2.4.7.5)
+NUMERIC3 = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+#: the variable types the checker sets, reads and compares (FMI 2.0 and 3.0; String, Binary, Clock are not)
+VALUE_TYPES = ("Real", "Integer", "Boolean", "Enumeration") + NUMERIC3
+#: the floating-point types (FMI 2.0 Real, FMI 3.0 Float32 / Float64)
+REAL_TYPES = ("Real", "Float64", "Float32")
+
+
+def is_real(v: Any) -> bool:
+    """True for a floating-point variable (2.0 Real, 3.0 Float32/Float64)."""
+    return v.type in REAL_TYPES
+
+
+def size(v: Any) -> int:
+    """Number of scalars of a variable: 1, or the product of its dimensions (FMI 3.0 arrays; a dimension
+    given by a structural parameter takes that parameter's start value)."""
+    shape = getattr(v, "shape", None)
+    if shape:
+        n = 1
+        for k in shape:
+            n *= int(k)
+        return n
+    n = 1
+    for d in getattr(v, "dimensions", None) or []:
+        if getattr(d, "start", None) not in (None, ""):
+            n *= int(d.start)
+        elif getattr(d, "variable", None) is not None and d.variable.start not in (None, ""):
+            n *= int(d.variable.start)
+    return n
+
+
 @dataclass
 class Model:
-    """An FMI 2.0 co-simulation FMU, extracted, with its model description.
+    """An FMI 2.0 or 3.0 co-simulation FMU, extracted, with its model description.
 
     Attributes
     ----------
     md
         fmpy's ``ModelDescription``.
     flags
-        The CoSimulation capability flags (FMI 2.0.4 §4.3.1) as Python values,
-        with their defaults when absent.
+        The CoSimulation capability flags (FMI 2.0.4 §4.3.1, FMI 3.0 §4.3) as
+        Python values, with their defaults when absent, by their FMI 2.0
+        names (3.0's ``canGetAndSetFMUState`` is ``canGetAndSetFMUstate``),
+        plus the 3.0-only ``hasEventMode``, ``providesIntermediateUpdate``
+        and ``mightReturnEarlyFromDoStep``.
     """
 
     path: Path
@@ -130,6 +164,10 @@ class Model:
         return str(self.md.fmiVersion)
 
     @property
+    def v3(self) -> bool:
+        return self.fmi_version.startswith("3")
+
+    @property
     def identifier(self) -> str:
         return self.md.coSimulation.modelIdentifier
 
@@ -139,12 +177,12 @@ class Model:
 
     @property
     def inputs(self) -> list:
-        return self.variables("input", ("Real", "Integer", "Boolean", "Enumeration"))
+        return self.variables("input", VALUE_TYPES)
 
     @property
     def outputs(self) -> list:
-        """Outputs the checker records (String outputs are not compared)."""
-        return self.variables("output", ("Real", "Integer", "Boolean", "Enumeration"))
+        """Outputs the checker records (String, Binary and Clock outputs are not compared)."""
+        return self.variables("output", VALUE_TYPES)
 
     @property
     def is_pythonfmu(self) -> bool:
@@ -176,6 +214,13 @@ def _flags(cs) -> dict:
              "canRunAsynchronuously", "canBeInstantiatedOnlyOncePerProcess", "canNotUseMemoryManagementFunctions",
              "canGetAndSetFMUstate", "canSerializeFMUstate", "providesDirectionalDerivative")
     out = {n: bool(getattr(cs, n, False)) for n in names}
+    # FMI 3.0 spells the state flags with a capital S, and adds event mode, intermediate update, early return
+    for n3, n2 in (("canGetAndSetFMUState", "canGetAndSetFMUstate"), ("canSerializeFMUState", "canSerializeFMUstate"),
+                   ("providesDirectionalDerivatives", "providesDirectionalDerivative")):
+        if getattr(cs, n3, None) is not None:
+            out[n2] = bool(getattr(cs, n3))
+    for n3 in ("hasEventMode", "providesIntermediateUpdate", "mightReturnEarlyFromDoStep"):
+        out[n3] = bool(getattr(cs, n3, False))
     out["maxOutputDerivativeOrder"] = int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0)
     return out
 
@@ -203,8 +248,9 @@ def read_model(path: str | Path, unzip_dir: str | Path | None = None) -> Model:
 
     p = Path(path)
     md = read_description(p, validate=False)
-    if md.fmiVersion != "2.0":
-        raise FmuUnreadable(f"{p}: fmiVersion is {md.fmiVersion!r}; this checker tests FMI 2.0 only")
+    if md.fmiVersion not in ("2.0", "3.0") and not str(md.fmiVersion).startswith("3."):
+        raise FmuUnreadable(f"{p}: fmiVersion is {md.fmiVersion!r}; the checker checks FMI 2.0 and 3.0 "
+                            f"co-simulation FMUs")
     if unzip_dir is None:
         unzip_dir = Path(tempfile.mkdtemp(prefix=f"fmucheck-{p.stem}-"))
     unzip_dir = Path(unzip_dir)

@@ -267,9 +267,9 @@ def _nonfinite(model: Model, opts: Options) -> Outcome:
         if "crash" in c:
             key = "no return" if "did not return" in c["crash"] else "crash"
         elif c["set"] > 1:
-            key = f"refused by fmi2SetReal ({status_name(c['set'])})"
+            key = f"refused by the setter ({status_name(c['set'], model.fmi_version)})"
         else:
-            key = f"fmi2DoStep -> {status_name(c['step'])}"
+            key = f"DoStep -> {status_name(c['step'], model.fmi_version)}"
         by[key] = by.get(key, 0) + 1
     summary = ", ".join(f"{n} {k}" for k, n in sorted(by.items()))
     propagated = sorted({c["input"] for c in done.values() if c.get("finite") is False})

@@ -33,6 +33,7 @@ from typing import Callable
 from .driver import DISCARD, ERROR, FATAL, WARNING, Driver, Instance, status_name
 from . import clauses as Q
 from .dynamic import BODIES, Failed, Prereq, _desc, _log, start, steps
+from .model import is_real
 from .registry import ADVISORY, PASS, Check, Outcome, register
 
 __all__ = ["CASES"]
@@ -59,14 +60,15 @@ def _refused(inst: Instance, st: int, what: str, then: Callable[[], int] | None 
         inst.free()
         return Outcome(PASS, f"{what}: refused by the fmi2Error message logged during the call "
                              f"({logged[0][:200]}); the legal continuation was refused too ({cont})", call,
-                       note=f"the call returned {status_name(st)}: FMI 2.0.4 §2.1.3 wants fmi2Error; the refusal "
-                            f"is in the log and sticky")
+                       note=f"the call returned {status_name(st)}, not {status_name(ERROR)}; the refusal is in the "
+                            f"log and sticky")
     note = ""
     if st == FATAL:
-        note = "refused with fmi2Fatal: the instance (and every instance of this FMU) is unusable afterwards; " \
-               "fmi2Error would let the master free or reset it"
-    elif st == DISCARD and not inst.last.startswith("fmi2DoStep"):
-        note = "fmi2Discard is defined for fmi2DoStep only (§2.1.3); fmi2Error is the status for this call"
+        note = (f"refused with {status_name(FATAL)}: the instance (and every instance of this FMU) is unusable "
+                f"afterwards; {status_name(ERROR)} would let the master free or reset it")
+    elif st == DISCARD and not inst.last.startswith(("fmi2DoStep", "fmi3DoStep")):
+        note = (f"{status_name(DISCARD)} is meant for a call that can be retried differently; {status_name(ERROR)} is "
+                f"the status for this call")
     log = inst.log_tail(1)
     inst.free()
     return Outcome(PASS, f"{what}: refused with {status_name(st)}" + (f"; logged: {log[0][:200]}" if log else ""),
@@ -167,24 +169,32 @@ def _c_terminate_before_init(drv):
                     _from_instantiated(drv, inst))
 
 
+def _scalar_outputs(m):
+    from .model import size
+
+    return [v for v in m.outputs if size(v) == 1]
+
+
 def _c_set_output(drv):
-    v = drv.outputs[0]
+    v = _scalar_outputs(drv.model)[0]
     inst = _stepping(drv)
     st, (x,) = inst.get([v])
-    value = (not bool(x)) if v.type == "Boolean" else (int(x) + 1 if v.type != "Real" else x + 1.0)
+    value = (not bool(x)) if v.type == "Boolean" else (x + 1.0 if is_real(v) else int(x) + 1)
     return _refused(inst, inst.set({v.name: value}), f"setting output {v.name} in step mode", _next_step(drv, inst))
 
 
 def _fixed_parameter(model):
+    from .model import VALUE_TYPES, size
+
     return next((v for v in model.variables("parameter") if v.variability == "fixed"
-                 and v.type in ("Real", "Integer", "Boolean")), None)
+                 and v.type in VALUE_TYPES and size(v) == 1), None)
 
 
 def _c_set_fixed_parameter(drv):
     v = _fixed_parameter(drv.model)
     inst = _stepping(drv)
     st, (x,) = inst.get([v])
-    value = (not bool(x)) if v.type == "Boolean" else (int(x) + 1 if v.type != "Real" else x + 1.0)
+    value = (not bool(x)) if v.type == "Boolean" else (x + 1.0 if is_real(v) else int(x) + 1)
     return _refused(inst, inst.set({v.name: value}), f"setting fixed parameter {v.name} in step mode",
                     _next_step(drv, inst))
 
@@ -222,16 +232,13 @@ def _c_h_huge(drv):
 def _c_unknown_vr(drv):
     inst = _stepping(drv)
     vr = max(v.valueReference for v in drv.model.md.modelVariables) + 1000
-    import ctypes
-
-    buf = (ctypes.c_double * 1)()
-    st = inst.call("fmi2GetReal", (ctypes.c_uint * 1)(vr), 1, buf, show=f"vr={vr} (not in the model)")
-    return _refused(inst, st, f"fmi2GetReal of value reference {vr}, which the model does not define",
+    st = inst.get_undefined(vr)
+    return _refused(inst, st, f"{inst.last.split('(')[0]} of value reference {vr}, which the model does not define",
                     _next_step(drv, inst))
 
 
 def _has_outputs(m, o):
-    return None if m.outputs else "no outputs"
+    return None if _scalar_outputs(m) else "no scalar outputs"
 
 
 _ALWAYS = lambda m, o: None  # noqa: E731
