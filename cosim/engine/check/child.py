@@ -29,6 +29,23 @@ import sys
 import traceback
 
 
+#: FMI 2.0 names in the checks' texts and their FMI 3.0 counterparts (the rest: ``fmi2X`` -> ``fmi3X``)
+_NAMES3 = (("set in fmi2SetupExperiment", "given to fmi3EnterInitializationMode"),
+           ("fmi2Instantiate", "fmi3InstantiateCoSimulation"), ("fmi2GetReal", "fmi3GetFloat64"),
+           ("fmi2SetReal", "fmi3SetFloat64"), ("fmi2GetInteger", "fmi3GetInt32"), ("fmi2SetInteger", "fmi3SetInt32"),
+           ("FMUstate", "FMUState"), ("fmi2DeSerialize", "fmi3Deserialize"), ("fmi2SetXXX", "fmi3Set{VariableType}"),
+           ("fmi2GetXXX", "fmi3Get{VariableType}"))
+
+
+def translate3(text: str) -> str:
+    """A check's text about an FMI 3.0 FMU: its FMI 2.0 function names as FMI 3.0 names."""
+    import re
+
+    for a, b in _NAMES3:
+        text = text.replace(a, b)
+    return re.sub(r"\bfmi2(?=[A-Z])", "fmi3", text)
+
+
 def run(args: dict) -> dict:
     from .driver import AfterFatal, Driver, LoadError
     from .dynamic import BODIES, Failed, Prereq
@@ -50,6 +67,8 @@ def run(args: dict) -> dict:
     except Exception:
         tail = traceback.format_exc().strip().splitlines()[-6:]
         out = Outcome(FAIL, "checker error (please report): " + " | ".join(tail))
+    if str(args.get("version", "")).startswith("3"):
+        out.evidence, out.call, out.note = translate3(out.evidence), translate3(out.call), translate3(out.note)
     return out.to_json()
 
 

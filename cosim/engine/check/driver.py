@@ -322,8 +322,9 @@ class Instance:
         return worst
 
     def get(self, variables: Sequence) -> tuple[int, list[float]]:
-        """``(worst status, values as floats)`` of model variables (fmpy ModelVariable objects), one value per
-        scalar (an array variable gives its elements, row-major)."""
+        """``(worst status, values)`` of model variables (fmpy ModelVariable objects), one value per scalar (an
+        array variable gives its elements, row-major): floats for floating-point variables, exact ints for the
+        others (a 64-bit integer is not rounded to a float here)."""
         sizes = [size(v) for v in variables]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int) if variables else np.zeros(1, int)
         out: list[float] = [math.nan] * int(offsets[-1])
@@ -345,10 +346,11 @@ class Instance:
             worst = max(worst, st)
             if st >= FATAL:
                 break
+            conv = float if kind in ("Real", "Float64", "Float32") else int
             k = 0
             for i in items:
                 for j in range(sizes[i]):
-                    out[int(offsets[i]) + j] = float(vals[k])
+                    out[int(offsets[i]) + j] = conv(vals[k])
                     k += 1
         return worst, out
 

@@ -430,6 +430,13 @@ def _steps_variable(drv: Driver, extra: dict) -> Outcome:
 
 # --------------------------------------------------------------------------- structure
 
+def _same(a, b) -> bool:
+    """Equal values, bit for bit for floats (NaN payloads included), exactly for ints."""
+    if isinstance(a, float) or isinstance(b, float):
+        return np.float64(a).tobytes() == np.float64(b).tobytes()
+    return a == b
+
+
 def _perturbed(v, x: float):
     if v.type == "Boolean":
         return not bool(x)
@@ -455,8 +462,7 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
     st2, base2 = inst.get(drv.outputs)
     if max(st, st2) > WARNING:
         raise Prereq(f"reading the outputs after a step: {_desc(inst, max(st, st2))}")
-    base = np.array(base)
-    if bitwise_diff(np.array([base2]), np.array([base]), drv, pts):
+    if not all(_same(a, b) for a, b in zip(base, base2)):
         return Outcome(SKIPPED, "two reads of the outputs without a call in between differ: cannot probe", inst.last)
     undeclared, seen, over = [], {}, []
     owner = [v.name for v in drv.outputs for _ in range(size(v))]
@@ -473,8 +479,7 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
         if st > WARNING:
             raise Failed(f"reading the outputs after setting input {v.name} (legal in FMI 2.0 step mode): "
                          f"{_desc(inst, st)}{_log(inst)}", _desc(inst, st))
-        now = np.array(now)
-        moved = sorted({o for o, a, b in zip(owner, now, base) if np.float64(a).tobytes() != np.float64(b).tobytes()})
+        moved = sorted({o for o, a, b in zip(owner, now, base) if not _same(a, b)})
         seen[v.name] = moved
         for o in moved:
             if deps.get(o) is not None and v.name not in deps[o]:

@@ -188,7 +188,8 @@ def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] 
         files.append(f)
     trace, errfile, resfile = files
     req = {"id": check_id, "fmu": str(model.path), "unzip": str(model.unzip_dir), "options": opts.to_json(),
-           "trace": trace, "stderr": errfile, "result": resfile, "extra": extra or {}, "timeout": limit, "idle": idle}
+           "trace": trace, "stderr": errfile, "result": resfile, "extra": extra or {}, "timeout": limit, "idle": idle,
+           "version": model.fmi_version}
     t0 = time.perf_counter()
     try:
         ans = _server().run(req)
@@ -219,6 +220,10 @@ def run_child(check_id: str, model: Model, opts: Options, extra: Optional[dict] 
         o = Outcome.from_json(result)
         o.seconds = seconds
         return o, cases, True
+    if model.v3:
+        from .child import translate3
+
+        last = translate3(last)
     tail = " | ".join(err.strip().splitlines()[-4:])[-600:]
     rc = ans.get("rc")
     if ans.get("timed_out"):

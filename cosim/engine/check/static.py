@@ -1,4 +1,6 @@
-"""Static checks: the model description alone, no FMU code run.
+"""Static checks: the model description alone, no FMU code run; FMI 2.0
+(``ScalarVariable`` elements, ModelStructure by index) and FMI 3.0 (one
+element per type, ModelStructure by value reference) each by its own rules.
 
 - ``static.validate``: fmpy's :func:`fmpy.validation.validate_fmu` (schema,
   names, model structure, start values, causality/variability, units);
@@ -19,11 +21,23 @@ from . import clauses as Q
 from .model import Model, Options
 from .registry import FAIL, PASS, REQUIRED, Check, Outcome, register
 
-__all__ = ["legality_problems", "structure_problems", "unit_problems", "VARIABILITY", "INITIAL"]
+__all__ = ["legality_problems", "structure_problems", "unit_problems", "legality_problems3", "structure_problems3",
+           "unit_problems3", "VARIABILITY", "INITIAL"]
 
 
 def _root(model: Model) -> ET.Element:
     return ET.parse(model.unzip_dir / "modelDescription.xml").getroot()
+
+
+#: FMI 3.0 variable elements (FMI 3.0 §2.4.7)
+TYPES3 = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean",
+          "String", "Binary", "Enumeration", "Clock")
+
+
+def variables3(root: ET.Element) -> list[ET.Element]:
+    """The variable elements of an FMI 3.0 model description, in order."""
+    mv = root.find("ModelVariables")
+    return [] if mv is None else [e for e in mv if e.tag in TYPES3]
 
 
 def _summary(problems: list[str], limit: int = 8) -> str:
@@ -92,8 +106,53 @@ def unit_problems(root: ET.Element) -> tuple[list[str], list[str]]:
     return problems, notes
 
 
+def unit_problems3(root: ET.Element) -> tuple[list[str], list[str]]:
+    """``(problems, notes)`` of the units of an FMI 3.0 model description (units on Float32/Float64
+    variables and their ``<Float64Type>``/``<Float32Type>`` type definitions)."""
+    problems, notes = [], []
+    units: dict[str, set[str]] = {}
+    for u in root.iter("Unit"):
+        name = u.get("name")
+        if name in units:
+            problems.append(f"unit {name!r} is defined twice in UnitDefinitions")
+        units[name] = {d.get("name") for d in u.iter("DisplayUnit")}
+    td = root.find("TypeDefinitions")
+    types = {t.get("name"): t for t in (td if td is not None else []) if t.tag in ("Float64Type", "Float32Type")}
+    used, without, reals = set(), [], 0
+    for v in variables3(root):
+        if v.tag not in ("Float32", "Float64"):
+            continue
+        reals += 1
+        unit, display = v.get("unit"), v.get("displayUnit")
+        declared = v.get("declaredType")
+        if declared:
+            t = types.get(declared)
+            if t is None:
+                problems.append(f"{v.get('name')}: declaredType {declared!r} is not a Float type in TypeDefinitions")
+            else:
+                unit = unit or t.get("unit")
+                display = display or t.get("displayUnit")
+        if unit is None:
+            without.append(v.get("name"))
+            continue
+        used.add(unit)
+        if unit not in units:
+            problems.append(f"{v.get('name')}: unit {unit!r} is not defined in UnitDefinitions")
+        elif display and display not in units[unit]:
+            problems.append(f"{v.get('name')}: displayUnit {display!r} is not a DisplayUnit of {unit!r}")
+    for t in types.values():
+        if t.get("unit") and t.get("unit") not in units:
+            problems.append(f"type {t.get('name')}: unit {t.get('unit')!r} is not defined in UnitDefinitions")
+    if without:
+        notes.append(f"{len(without)} of {reals} Float variables have no unit (allowed), e.g. {without[:3]}")
+    unused = sorted(set(units) - used)
+    if unused:
+        notes.append(f"UnitDefinitions lists units no variable uses: {unused}")
+    return problems, notes
+
+
 def _units(model: Model, opts: Options) -> Outcome:
-    problems, notes = unit_problems(_root(model))
+    problems, notes = (unit_problems3 if model.v3 else unit_problems)(_root(model))
     if problems:
         return Outcome(FAIL, _summary(problems), "modelDescription.xml", note="; ".join(notes))
     return Outcome(PASS, "every unit used is defined, every displayUnit belongs to its unit", "modelDescription.xml",
@@ -161,8 +220,56 @@ def legality_problems(root: ET.Element) -> list[str]:
     return out
 
 
+#: FMI 3.0 §2.4.7.4: the causalities and their variabilities (structuralParameter is new in 3.0)
+VARIABILITY3 = {**VARIABILITY, "structuralParameter": {"fixed", "tunable"}}
+INITIAL3 = {**INITIAL, ("structuralParameter", "fixed"): {"exact"}, ("structuralParameter", "tunable"): {"exact"}}
+DEFAULT_INITIAL3 = {**DEFAULT_INITIAL, ("structuralParameter", "fixed"): "exact",
+                    ("structuralParameter", "tunable"): "exact"}
+
+
+def effective_initial3(v: ET.Element) -> str | None:
+    caus = v.get("causality", "local")
+    var = v.get("variability") or ("continuous" if v.tag in ("Float32", "Float64") else "discrete")
+    if v.get("initial"):
+        return v.get("initial")
+    if (caus, var) in DEFAULT_INITIAL3:
+        return DEFAULT_INITIAL3[(caus, var)]
+    return "calculated" if (caus, var) in INITIAL3 else None
+
+
+def legality_problems3(root: ET.Element) -> list[str]:
+    """Violations of the FMI 3.0 causality / variability / initial rules (§2.4.7.4, §2.4.7.5), one message per
+    variable and rule.  Clocks follow rules of their own and are not checked here."""
+    out = []
+    for v in variables3(root):
+        if v.tag == "Clock":
+            continue
+        name = v.get("name")
+        caus = v.get("causality", "local")
+        var = v.get("variability") or ("continuous" if v.tag in ("Float32", "Float64") else "discrete")
+        if caus not in VARIABILITY3:
+            out.append(f"{name}: unknown causality {caus!r}")
+            continue
+        if var not in VARIABILITY3[caus]:
+            out.append(f"{name}: {caus}/{var} is not an allowed combination")
+        if var == "continuous" and v.tag not in ("Float32", "Float64"):
+            out.append(f"{name}: only Float32/Float64 variables can be continuous ({v.tag}/{var})")
+        initial = v.get("initial")
+        allowed = INITIAL3.get((caus, var))
+        if initial is not None and (allowed is None or initial not in allowed):
+            out.append(f"{name}: initial={initial} not allowed for {caus}/{var}")
+        eff = effective_initial3(v)
+        has_start = v.get("start") is not None or v.find("Start") is not None
+        if (caus == "input" or eff in ("exact", "approx")) and not has_start:
+            out.append(f"{name}: {caus}/{var} with initial={eff} needs a start value")
+        if (eff == "calculated" or caus == "independent") and caus != "input" and has_start:
+            out.append(f"{name}: initial={eff}{' (independent)' if caus == 'independent' else ''} must not have a "
+                       f"start value")
+    return out
+
+
 def _variables(model: Model, opts: Options) -> Outcome:
-    problems = legality_problems(_root(model))
+    problems = (legality_problems3 if model.v3 else legality_problems)(_root(model))
     n = len(model.md.modelVariables)
     if problems:
         return Outcome(FAIL, _summary(problems), "modelDescription.xml", details={"problems": problems})
@@ -238,8 +345,80 @@ def structure_problems(root: ET.Element) -> list[str]:
     return problems
 
 
+def structure_problems3(root: ET.Element) -> list[str]:
+    """Violations of FMI 3.0 §2.4.8 (ModelStructure by value reference) in a co-simulation model description."""
+    vs = variables3(root)
+    by_vr = {}
+    problems = []
+    for v in vs:
+        try:
+            by_vr[int(v.get("valueReference"))] = v
+        except (TypeError, ValueError):
+            problems.append(f"{v.get('name')}: valueReference {v.get('valueReference')!r} is not an integer")
+    name = {vr: v.get("name") for vr, v in by_vr.items()}
+    caus = {vr: v.get("causality", "local") for vr, v in by_vr.items()}
+    outputs = {vr for vr, c in caus.items() if c == "output" and by_vr[vr].tag != "Clock"}
+    knowns = {vr for vr, c in caus.items() if c in ("input", "independent")} | \
+        {vr for vr, v in by_vr.items() if v.tag == "Clock"}
+    init_knowns = knowns | {vr for vr, v in by_vr.items() if effective_initial3(v) == "exact"
+                            or v.get("variability") == "constant"}
+    ms = root.find("ModelStructure")
+    if ms is None:
+        return problems + (["no <ModelStructure> element"] if outputs else [])
+
+    def deps_of(u, where, allowed, what):
+        vr = int(u.get("valueReference"))
+        deps = u.get("dependencies")
+        if deps is None:
+            return
+        try:
+            ds = [int(d) for d in deps.split()]
+        except ValueError:
+            problems.append(f"{where} {name.get(vr, vr)}: dependencies {deps!r} are not value references")
+            return
+        kinds = (u.get("dependenciesKind") or "").split()
+        if kinds and len(kinds) != len(ds):
+            problems.append(f"{where} {name.get(vr, vr)}: {len(ds)} dependencies but {len(kinds)} dependenciesKind")
+        for d in ds:
+            if d not in by_vr:
+                problems.append(f"{where} {name.get(vr, vr)}: dependency {d} is not a value reference of a variable")
+            elif d not in allowed:
+                problems.append(f"{where} {name.get(vr, vr)}: depends on {name[d]} ({caus[d]}), which is not {what}")
+
+    listed = []
+    for u in ms.findall("Output"):
+        try:
+            vr = int(u.get("valueReference"))
+        except (TypeError, ValueError):
+            problems.append(f"Output valueReference {u.get('valueReference')!r} is not an integer")
+            continue
+        listed.append(vr)
+        if vr not in outputs:
+            problems.append(f"<Output> lists value reference {vr} ({name.get(vr, '?')}), which is not an output")
+        deps_of(u, "output", knowns, "an input, the independent variable or a clock")
+    if len(listed) != len(set(listed)):
+        problems.append("<Output> lists a value reference twice")
+    for vr in sorted(outputs - set(listed)):
+        problems.append(f"output {name[vr]} is missing from <ModelStructure><Output>")
+    expected = {vr for vr, v in by_vr.items()
+                if (caus[vr] == "output" and v.tag != "Clock" and effective_initial3(v) in ("approx", "calculated"))
+                or caus[vr] == "calculatedParameter"}
+    got = []
+    for u in ms.findall("InitialUnknown"):
+        vr = int(u.get("valueReference"))
+        got.append(vr)
+        deps_of(u, "initial unknown", init_knowns, "an input, the independent variable or exact at initialization")
+    for vr in sorted(expected - set(got)):
+        problems.append(f"{name[vr]} (initial={effective_initial3(by_vr[vr])}) is missing from <InitialUnknown>")
+    for vr in sorted(set(got)):
+        if vr in by_vr and (caus[vr] in ("input", "independent") or effective_initial3(by_vr[vr]) == "exact"):
+            problems.append(f"<InitialUnknown> lists {name[vr]}, which is known at initialization "
+                            f"({caus[vr]}, initial={effective_initial3(by_vr[vr])})")
+    return problems
+
+
 def _structure(model: Model, opts: Options) -> Outcome:
-    problems = structure_problems(_root(model))
+    problems = (structure_problems3 if model.v3 else structure_problems)(_root(model))
     if problems:
         return Outcome(FAIL, _summary(problems), "modelDescription.xml", details={"problems": problems})
     return Outcome(PASS, f"ModelStructure lists the {len(model.variables('output'))} outputs and the initial "
