@@ -384,3 +384,83 @@ def test_report_json_gives_each_check_its_class_clause_and_time(broken_fmus, tmp
     assert md.index("### Required") < md.index("`run.start_values`") < md.index("### Advisory") \
         < md.index("`sequence.set_output`")
     assert "“fmi2OK – all well" in md
+
+
+# --------------------------------------------------------------------------- a corpus that is not ours
+
+#: the C FMUs of tests/cfmus written from the standard's text to behave as a compliant FMU may (they accept what
+#: the importer must not do, integrate with an internal fixed step, end the simulation themselves, refuse steps
+#: past stopTime or do not, declare canHandleVariableCommunicationStepSize false), in FMI 2.0 and 3.0
+COMPLIANT_CORPUS = ("Gain2", "Gain3", "Integrator2", "Integrator3", "SelfStop2", "SelfStop3", "StopStrict2",
+                    "StopStrict3", "StopLax2", "StopLax3", "Types3")
+#: corpus FMUs that misbehave in fmi2DoStep from t = 0.5 s: the legal run must fail, naming what happened
+MISBEHAVING = {"Segv2": "SIGSEGV", "Abort2": "SIGABRT", "ExitStep2": "exited with status 3",
+               "Spin2": "did not return within 5 s (--timeout"}
+
+
+@pytest.fixture(scope="module")
+def corpus_report(cfmu_fmus):
+    return check_fmus([cfmu_fmus[n] for n in COMPLIANT_CORPUS], Options(lifecycles=10, warmup=3, jobs=2))
+
+
+def test_the_checker_fails_none_of_the_compliant_corpus(corpus_report):
+    assert corpus_report.exit_status == 0
+    for name, f in zip(COMPLIANT_CORPUS, corpus_report.fmus):
+        assert f.readable, f.error
+        fails = {c.id: o.evidence for c, o in f.results if o.status == FAIL}
+        assert not fails, (name, fails)
+        assert len(f.results) == len(REGISTRY)
+
+
+def test_the_corpus_behaviours_the_standard_allows_are_advisory_warns(corpus_report):
+    o = {n: {c.id: o for c, o in f.results} for n, f in zip(COMPLIANT_CORPUS, corpus_report.fmus)}
+    for v in ("2", "3"):
+        # the importer's errors accepted: warns, not fails
+        for c in ("sequence.set_output", "sequence.set_fixed_parameter", "run.stop_time"):
+            assert o[f"Gain{v}"][c].status == WARN, (v, c, o[f"Gain{v}"][c].evidence)
+        # an internal fixed step: h = inf never returns, and costs the probe timeout only
+        for c in ("sequence.dostep_h_nonfinite", "sequence.dostep_h_huge"):
+            ev = o[f"Integrator{v}"][c]
+            assert ev.status == WARN and "did not return within 5 s (--probe-timeout" in ev.evidence, ev.evidence
+        assert o[f"Integrator{v}"]["steps.variable"].status == NA
+        # the FMU ends the simulation itself at t = 0.55 s: the run passes up to there, longer runs are skipped
+        run = o[f"SelfStop{v}"]["run.start_values"]
+        assert run.status == PASS and run.details["ended_at"] == pytest.approx(0.55), run.evidence
+        for c in ("steps.variable", "run.stop_time"):
+            assert o[f"SelfStop{v}"][c].status == SKIPPED and "ended the simulation itself" in \
+                o[f"SelfStop{v}"][c].evidence, (c, o[f"SelfStop{v}"][c].evidence)
+        for c in ("reset.rerun", "state.get_set", "state.serialize", "instances.two", "memory.lifecycles"):
+            assert o[f"SelfStop{v}"][c].status == PASS, (v, c, o[f"SelfStop{v}"][c].evidence)
+        assert o[f"StopStrict{v}"]["run.stop_time"].status == PASS
+        assert o[f"StopLax{v}"]["run.stop_time"].status == WARN
+    # FMI 3.0: every numeric type, Boolean and a Float64 array go through the runs and the feedthrough probe
+    types = o["Types3"]
+    assert types["structure.feedthrough"].status == PASS
+    moved = types["structure.feedthrough"].details["moved"]
+    assert moved["u"] == ["y"] and moved["u64_in"] == ["u64_out"] and moved["b_in"] == ["b_out"]
+    assert types["sequence.setup_after_init"].status == NA and "no fmi3SetupExperiment" in \
+        types["sequence.setup_after_init"].evidence
+
+
+@pytest.mark.parametrize("name", sorted(MISBEHAVING))
+def test_corpus_fmus_that_misbehave_in_a_legal_run_fail_it(cfmu_fmus, name):
+    rep = check_fmus([cfmu_fmus[name]], Options(timeout=5.0), ["run.start_values"])
+    o = rep.fmus[0].results[0][1]
+    assert rep.exit_status == 1 and o.status == FAIL
+    assert MISBEHAVING[name] in o.evidence and "fmi2DoStep(0.5" in o.evidence, o.evidence
+
+
+def test_fmi_1_and_model_exchange_only_get_one_clear_line(tmp_path, cfmu_fmus):
+    import zipfile
+
+    src = zipfile.ZipFile(cfmu_fmus["Gain2"])
+    xml = src.read("modelDescription.xml").decode()
+    for label, text, expected in (
+            ("me", xml.replace("<CoSimulation", "<ModelExchange"), "ModelExchange only"),
+            ("fmi1", xml.replace('fmiVersion="2.0"', 'fmiVersion="1.0"'), "FMI 1.0 is not supported")):
+        fmu = tmp_path / f"{label}.fmu"
+        with zipfile.ZipFile(fmu, "w") as z:
+            for item in src.namelist():
+                z.writestr(item, text if item == "modelDescription.xml" else src.read(item))
+        f = check_fmus([fmu], Options(), ["static.validate"]).fmus[0]
+        assert not f.readable and expected in f.error and "\n" not in f.error, f.error

@@ -29,6 +29,11 @@ DOSTEP2 = ("argument communicationStepSize is the communication step size (hc_i)
            "slave must integrate until time instant tc_i+1 = tc_i + hc_i. [The calling environment defines the "
            "communication points and fmi2DoStep must synchronize to these points by always integrating exactly "
            "to tc_i + hc_i. It is up to fmi2DoStep how to achieve this.]")
+DOSTEP3 = ("communicationStepSize is the communication step size (h_i). communicationStepSize must be > 0.0. The "
+           "FMU is expected to compute until time t_{i+1} = t_i + h_i. [...] At the first call of fmi3DoStep, "
+           "currentCommunicationPoint must be equal to the argument startTime of fmi3EnterInitializationMode.")
+EARLY3 = ("earlyReturn = fmi3True is only allowed if earlyReturnAllowed = fmi3True in fmi3InstantiateCoSimulation.")
+TERMINATE_DS3 = "When terminateSimulation = fmi3True, the FMU requests to stop the simulation."
 TERMINATED2 = ("fmi2Terminated: Returns fmi2True, if the slave wants to terminate the simulation. Can be called "
                "after fmi2DoStep(..) returned fmi2Discard. Use fmi2LastSuccessfulTime to determine the time "
                "instant at which the slave terminated.")
@@ -46,6 +51,10 @@ FIXED2 = ('"fixed": The value of the variable is fixed after initialization, in 
           'fmi2ExitInitializationMode was called the variable value does not change anymore.')
 FIXED3 = ("fixed - The value of the variable is fixed after initialization, in other words, after "
           "fmi3ExitInitializationMode was called the variable value does not change anymore.")
+SET_STEP3 = ("Step Mode: fmi3Set{VariableType} sets the values of variables with: causality = input, or causality "
+             "= parameter and variability = tunable")
+GET_AFTER_SET3 = ("Step Mode: Calling fmi3Get{VariableType} is not allowed after fmi3Set{VariableType} without calling "
+                  "fmi3DoStep in between.")
 SET_EVENT3 = ("fmi3Set{VariableType}: This function can be called for variables with causality == input and for "
               "variables with causality == parameter and variability == tunable.")
 INPUT_START3 = ("If fmi3Set{VariableType} is not called on a variable with causality = input, then the FMU must "
@@ -68,10 +77,12 @@ STATE_MACHINE3 = ("If any function called in super state FMUStateSetable returns
 STATE2 = ("fmi2GetFMUstate makes a copy of the internal FMU state and returns a pointer to this copy [...]. "
           "fmi2SetFMUstate copies the content of the previously copied FMUstate back and uses it as actual new "
           "FMU state.")
-STATE3 = STATE2.replace("fmi2GetFMUstate", "fmi3GetFMUState").replace("fmi2SetFMUstate", "fmi3SetFMUState")
+STATE3 = ("Summary: with canGetAndSetFMUState, fmi3GetFMUState copies the internal FMU state and fmi3SetFMUState "
+          "makes a copy the actual FMU state again (§2.2.6.4).")
 SERIAL2 = ("Summary: with canSerializeFMUstate, fmi2SerializeFMUstate turns an FMU state into bytes and "
            "fmi2DeSerializeFMUstate turns the bytes back into a state that fmi2SetFMUstate restores.")
-SERIAL3 = SERIAL2.replace("fmi2", "fmi3").replace("FMUstate", "FMUState")
+SERIAL3 = ("Summary: with canSerializeFMUState, fmi3SerializeFMUState turns an FMU state into bytes and "
+           "fmi3DeserializeFMUState turns the bytes back into a state that fmi3SetFMUState restores (§2.2.6.4).")
 VARIABLE_STEP2 = ("Summary: canHandleVariableCommunicationStepSize = true declares that communicationStepSize "
                   "may differ from one fmi2DoStep to the next.")
 

@@ -449,15 +449,28 @@ def _perturbed(v, x: float):
 def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
     """After one step, set each input alone to a perturbed value and read the
     outputs without a doStep: an output that moves at once depends directly on
-    that input, so ModelStructure must list it."""
+    that input, so ModelStructure must list it.
+
+    FMI 3.0 forbids a get after a set without fmi3DoStep in Step Mode
+    (§4.2.1), so a 3.0 FMU is probed in Initialization Mode instead, where
+    such sequences are how algebraic loops are solved, against the
+    dependencies of its ``<InitialUnknown>`` elements."""
     md = drv.model.md
     deps = {}
-    for u in md.outputs:
-        deps[u.variable.name] = None if u.dependencies is None else {d.name for d in u.dependencies}
+    for u in (md.initialUnknowns if drv.v3 else md.outputs):
+        if u.variable.causality == "output":
+            deps[u.variable.name] = None if u.dependencies is None else {d.name for d in u.dependencies}
     pts = drv.points()
     inst = drv.instance("probe")
-    start(drv, inst)
-    steps(drv, inst, pts, 0, 1)
+    if drv.v3:
+        for f in (lambda: inst.setup(drv.start), inst.enter, lambda: inst.set(drv.init_values(drv.start))):
+            st = f()
+            if st > WARNING:
+                raise Prereq(f"initialization fails: {_desc(inst, st)}{_log(inst)}; see run.start_values",
+                             _desc(inst, st))
+    else:
+        start(drv, inst)
+        steps(drv, inst, pts, 0, 1)
     st, base = inst.get(drv.outputs)
     st2, base2 = inst.get(drv.outputs)
     if max(st, st2) > WARNING:
@@ -465,26 +478,27 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
     if not all(_same(a, b) for a, b in zip(base, base2)):
         return Outcome(SKIPPED, "two reads of the outputs without a call in between differ: cannot probe", inst.last)
     undeclared, seen, over = [], {}, []
+    mode = "Initialization Mode (FMI 3.0)" if drv.v3 else "step mode (FMI 2.0)"
     owner = [v.name for v in drv.outputs for _ in range(size(v))]
     for v in drv.model.inputs:
         st, xs = inst.get([v])
         if st > WARNING:
-            raise Failed(f"reading input {v.name} in step mode: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+            raise Failed(f"reading input {v.name} in {mode}: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
         x = xs[0] if len(xs) == 1 else list(xs)
         st = inst.set({v.name: [_perturbed(v, e) for e in x] if isinstance(x, list) else _perturbed(v, x)})
         if st > WARNING:
-            raise Failed(f"setting input {v.name} in step mode: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
+            raise Failed(f"setting input {v.name} in {mode}: {_desc(inst, st)}{_log(inst)}", _desc(inst, st))
         call = inst.last
         st, now = inst.get(drv.outputs)
         if st > WARNING:
-            raise Failed(f"reading the outputs after setting input {v.name} (legal in FMI 2.0 step mode): "
+            raise Failed(f"reading the outputs after setting input {v.name} (legal in {mode}): "
                          f"{_desc(inst, st)}{_log(inst)}", _desc(inst, st))
         moved = sorted({o for o, a, b in zip(owner, now, base) if not _same(a, b)})
         seen[v.name] = moved
         for o in moved:
             if deps.get(o) is not None and v.name not in deps[o]:
-                undeclared.append(f"{o} moved when {v.name} was set ({call}) but its dependencies are "
-                                  f"{sorted(deps[o]) or 'empty'}")
+                undeclared.append(f"{o} moved when {v.name} was set ({call}) but its "
+                                  f"{'<InitialUnknown> ' if drv.v3 else ''}dependencies are {sorted(deps[o]) or 'empty'}")
         st = inst.set({v.name: x})
         if st > WARNING:
             raise Failed(f"restoring input {v.name}: {_desc(inst, st)}", _desc(inst, st))
@@ -492,6 +506,8 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
         for i in sorted(d or ()):
             if o not in seen.get(i, [o]):
                 over.append(f"{o} on {i}")
+    if drv.v3:
+        inst.exit()
     _done(inst)
     if undeclared:
         raise Failed("; ".join(undeclared[:5]) + (f"; and {len(undeclared) - 5} more" if len(undeclared) > 5 else ""),
@@ -499,7 +515,7 @@ def _structure_feedthrough(drv: Driver, extra: dict) -> Outcome:
     n_moved = sum(1 for m in seen.values() if m)
     note = (f"{len(over)} declared dependencies were not observed without a doStep (allowed: a declaration may "
             f"over-approximate), e.g. {over[:3]}") if over else ""
-    return Outcome(PASS, f"{len(seen)} inputs perturbed one at a time in step mode; {n_moved} moved outputs at once, "
+    return Outcome(PASS, f"{len(seen)} inputs perturbed one at a time in {mode}; {n_moved} moved outputs at once, "
                          f"each listed in the output's dependencies", "fmi2SetXXX then fmi2GetXXX", note=note,
                    details={"moved": seen})
 
@@ -716,8 +732,9 @@ register(Check("steps.variable", "variable communication steps agree with fixed 
 register(Check("structure.feedthrough", "ModelStructure dependencies honest: outputs that respond to an input "
                "without doStep declare it", "FMI 2.0.4 §2.2.8 ModelStructure/Outputs dependencies",
                applies=lambda m, o: None if m.inputs and m.outputs else "no inputs or no outputs",
-               klass=REQUIRED, quote=Q.STRUCTURE2, clause3="FMI 3.0 §2.4.8 ModelStructure <Output dependencies>",
-               quote3=Q.STRUCTURE3))
+               klass=REQUIRED, quote=Q.STRUCTURE2,
+               clause3="FMI 3.0 §2.4.8 ModelStructure <InitialUnknown dependencies>, probed in Initialization Mode",
+               quote3=f"{Q.STRUCTURE3} {Q.GET_AFTER_SET3}"))
 register(Check("robust.nonfinite_inputs", "NaN and +-inf inputs give a status, not a crash",
                "FMI 2.0.4 §2.1.3 status codes (fmi2Discard / fmi2Error for invalid values)",
                applies=lambda m, o: None if any(v.type in ("Real", "Float64") for v in m.inputs) else "no Real inputs",

@@ -12,7 +12,7 @@ from pathlib import Path
 from .registry import ADVISORY, FAIL, NA, PASS, REQUIRED, SKIPPED, WARN
 from .runner import Report
 
-__all__ = ["write_reports", "table", "markdown"]
+__all__ = ["write_reports", "table", "markdown", "checklist_markdown"]
 
 _MARK = {PASS: "pass", FAIL: "FAIL", WARN: "warn", SKIPPED: "skipped", NA: "n/a"}
 _HEADING = {REQUIRED: "Required (a shall/must of the standard on the FMU's side; fail = not compliant)",
@@ -110,6 +110,24 @@ def table(report: Report, width: int = 110) -> str:
                     text = f"{n} {c.id}: {'FAIL' if status == FAIL else 'warn'}: {o.evidence}"
                     out.append(text if len(text) <= 3 * width else text[:3 * width - 3] + "...")
     return "\n".join(out)
+
+
+def checklist_markdown() -> str:
+    """The checklist as a Markdown table (docs/check.md embeds it; a test keeps the two equal): per check its
+    class, its FMI 2.0.4 and FMI 3.0 clauses with their words quoted, and what a warn means."""
+    from .registry import REGISTRY
+
+    lines = ["| check | class | FMI 2.0.4 | FMI 3.0 | a warn means |", "|---|---|---|---|---|"]
+    for klass in (REQUIRED, ADVISORY):
+        for i in sorted(REGISTRY):
+            c = REGISTRY[i]
+            if c.klass != klass:
+                continue
+            v3 = f"n/a: {c.na3}" if c.na3 else (f"{c.clause3}: {_quoted(c.quote3)}" if c.clause3 else _quoted(c.quote3))
+            warn = c.warn if c.klass == ADVISORY else "(required: a failure is a fail)"
+            lines.append(f"| `{c.id}` {_cell(c.title)} | {c.klass} | {_cell(c.clause)}: {_cell(_quoted(c.quote))} "
+                         f"| {_cell(v3)} | {_cell(warn)} |")
+    return "\n".join(lines) + "\n"
 
 
 def write_reports(report: Report, out: str | Path) -> tuple[Path, Path]:

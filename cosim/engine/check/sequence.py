@@ -248,10 +248,12 @@ MACHINE2 = ("Summary: the state machine of §4.2.4 lists the calls allowed in ea
             "no duty to detect a call outside it (a call out of order is the importer's error).")
 SET2 = ("Summary: fmi2SetXXX in step mode is for inputs and tunable parameters (§4.2.4 state machine, §2.2.7 "
         f"causality); setting anything else is the importer's error. {Q.FIXED2}")
-SET3 = f"{Q.SET_EVENT3} {Q.FIXED3}"
+SET3 = f"{Q.SET_STEP3}. {Q.FIXED3}"
 VR2 = ("Summary: the value references an importer passes to fmi2GetXXX are those of the model description "
        "(§2.1.7); an undefined one is the importer's error.")
 DOSTEP3 = "FMI 3.0 §4.2.1 fmi3DoStep"
+VR3 = ("Summary: the value references an importer passes to fmi3Get{VariableType} are those of the model "
+       "description (§2.2.6); an undefined one is the importer's error.")
 WARN_MACHINE = ("the FMU accepted a call the importer must not make (or did not return): allowed by the standard, "
                 "but a faulty importer then runs on unnoticed")
 WARN_PROBE = ("the FMU accepted a step size the importer must not give, or did not return within the probe timeout "
@@ -291,27 +293,27 @@ CASES: dict[str, tuple] = {
                                      "FMI 3.0 §2.3 Step Mode, §2.4.7 variability", SET3, None, False),
     "sequence.dostep_time_ahead": ("fmi2DoStep at a communication point ahead of the FMU's time is refused",
                                    DO_STEP + " (tc_i+1 = tc_i + hc_i)", _c_time_ahead, _ALWAYS, Q.DOSTEP2,
-                                   DOSTEP3, "", None, True),
+                                   DOSTEP3, Q.DOSTEP3, None, True),
     "sequence.dostep_time_back": ("fmi2DoStep from a communication point already passed is refused",
                                   DO_STEP + " (tc_i+1 = tc_i + hc_i; going back needs fmi2SetFMUstate)",
-                                  _c_time_back, _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
+                                  _c_time_back, _ALWAYS, Q.DOSTEP2, DOSTEP3, Q.DOSTEP3, None, True),
     "sequence.dostep_h_zero": ("fmi2DoStep with h = 0 is refused", DO_STEP + " (hc_i > 0)", _h_case(0.0, "0"),
-                               _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
+                               _ALWAYS, Q.DOSTEP2, DOSTEP3, Q.DOSTEP3, None, True),
     "sequence.dostep_h_negative": ("fmi2DoStep with h < 0 is refused", DO_STEP + " (hc_i > 0)",
-                                   _h_case(-0.01, "-0.01"), _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
+                                   _h_case(-0.01, "-0.01"), _ALWAYS, Q.DOSTEP2, DOSTEP3, Q.DOSTEP3, None, True),
     "sequence.dostep_h_nonfinite": ("fmi2DoStep with h = inf is refused", DO_STEP + " (hc_i > 0, finite)",
-                                    _h_case(math.inf, "inf"), _ALWAYS, Q.DOSTEP2, DOSTEP3, "", None, True),
+                                    _h_case(math.inf, "inf"), _ALWAYS, Q.DOSTEP2, DOSTEP3, Q.DOSTEP3, None, True),
     "sequence.dostep_h_huge": ("fmi2DoStep with h = 1e300 returns (any status)", DO_STEP + " (hc_i > 0)",
-                               _c_h_huge, _ALWAYS, Q.DOSTEP2, DOSTEP3, "",
+                               _c_h_huge, _ALWAYS, Q.DOSTEP2, DOSTEP3, Q.DOSTEP3,
                                None, True),
     "sequence.unknown_value_reference": ("fmi2GetReal of an undefined value reference is refused",
                                          "FMI 2.0.4 §2.1.7 getting values (vr must be defined)",
                                          _c_unknown_vr, _ALWAYS, VR2, "FMI 3.0 §2.2.6 getting values",
-                                         VR2.replace("fmi2", "fmi3"), None, True),
+                                         VR3, None, True),
 }
 
 for _id, (_title, _clause, _f, _applies, _q2, _c3, _q3, _na3, _probe) in CASES.items():
     BODIES[_id] = (lambda f: (lambda drv, extra: f(drv)))(_f)
     register(Check(_id, _title, _clause, applies=_applies, klass=ADVISORY, quote=_q2, clause3=_c3,
-                   quote3=_q3 or _q2.replace("fmi2", "fmi3"), na3=_na3, probe=_probe,
+                   quote3=_q3, na3=_na3, probe=_probe,
                    warn=WARN_PROBE if _probe and _id.startswith("sequence.dostep_h") else WARN_MACHINE))
