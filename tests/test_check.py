@@ -31,7 +31,8 @@ import pytest
 
 from cosim.engine.check import (ADVISORY, FAIL, NA, PASS, REGISTRY, REQUIRED, SKIPPED, WARN, Options, OptionsError,
                                 check_fmus, select)
-from cosim.engine.check.static import legality_problems, structure_problems
+from cosim.engine.check.static import (legality_problems, legality_problems3, structure_problems, structure_problems3,
+                                       unit_problems3)
 
 HERE = Path(__file__).resolve().parent
 BROKEN = HERE / "toyfmus" / "broken"
@@ -283,6 +284,39 @@ def test_the_model_structure_rules():
     p = structure_problems(_md(v, missing))
     assert any("output y is missing from ModelStructure/Outputs" in x for x in p)
     assert any("y (initial=calculated) is missing from InitialUnknowns" in x for x in p)
+
+
+def _md3(variables: str, structure: str = "", units: str = "") -> ET.Element:
+    return ET.fromstring(f'<fmiModelDescription fmiVersion="3.0"><UnitDefinitions>{units}</UnitDefinitions>'
+                         f"<ModelVariables>{variables}</ModelVariables>"
+                         f"<ModelStructure>{structure}</ModelStructure></fmiModelDescription>")
+
+
+def test_the_fmi3_rules_are_checked_not_passed_vacuously():
+    v = ('<Float64 name="k" valueReference="1" causality="parameter" variability="fixed" start="1"/>'
+         '<Int32 name="u" valueReference="2" causality="input" start="0"/>'
+         '<Float64 name="y" valueReference="3" causality="output" unit="m"><Dimension start="2"/></Float64>')
+    good = '<Output valueReference="3" dependencies="2"/><InitialUnknown valueReference="3" dependencies="2 1"/>'
+    assert legality_problems3(_md3(v)) == [] and structure_problems3(_md3(v, good)) == []
+    assert unit_problems3(_md3(v, units='<Unit name="m"/>'))[0] == []
+    assert any("unit 'm' is not defined" in p for p in unit_problems3(_md3(v))[0])
+    bad = v.replace('causality="input" start="0"', 'causality="input" variability="continuous"')
+    problems = legality_problems3(_md3(bad))
+    assert any("u: only Float32/Float64 variables can be continuous" in p for p in problems)
+    assert any("u: input/continuous with initial=None needs a start value" in p or "needs a start value" in p
+               for p in problems)
+    p = structure_problems3(_md3(v, '<Output valueReference="3" dependencies="1"/>'))
+    assert any("depends on k (parameter)" in x for x in p)
+    assert any("y (initial=calculated) is missing from <InitialUnknown>" in x for x in p)
+    assert any("output y is missing" in x for x in structure_problems3(_md3(v, "")))
+
+
+def test_docs_check_md_holds_the_checklist_table_of_the_code():
+    from cosim.engine.check.report import checklist_markdown
+
+    docs = (HERE.parent / "docs" / "check.md").read_text(encoding="utf-8")
+    assert checklist_markdown() in docs, "regenerate the table: python -c 'from cosim.engine.check.report " \
+                                         "import checklist_markdown; print(checklist_markdown())'"
 
 
 def test_the_registry_has_stable_sorted_ids_and_a_clause_each():
