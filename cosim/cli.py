@@ -11,7 +11,7 @@
     python -m cosim compare SCENARIO [--controllers ppc,los-pid] [--stop-time T] [--out DIR]
                             [--plants nominal|perturbed] [--workers N]
     python -m cosim check FMU [FMU ...] [--out DIR] [--only CHECK,...] [--stop-time T] [--step H]
-                          [--inputs FILE.csv] [--ref FILE.csv]
+                          [--inputs FILE.csv] [--ref FILE.csv] [--probe-timeout S] [--strict]
 """
 
 from __future__ import annotations
@@ -310,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=compare_cli.main)
     from .engine.check import cli as check_cli
 
-    k = sub.add_parser("check", help="FMI 2.0 co-simulation compliance checklist on any FMU (docs/check.md)")
+    k = sub.add_parser("check", help="FMI 2.0/3.0 co-simulation compliance checklist on any FMU (docs/check.md)")
     check_cli.add_arguments(k, default_out=str(paths.home() / "checks"))
     k.set_defaults(func=check_cli.main)
     return ap
