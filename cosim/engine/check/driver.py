@@ -189,6 +189,7 @@ class Instance:
         self.driver = driver
         self.name = name
         self.v3 = driver.v3
+        self.event_mode = bool(event_mode)
         self.p = "fmi3" if self.v3 else "fmi2"
         self.last = ""
         #: FMI 3.0: the flags of the last fmi3DoStep; FMI 2.0: a StepResult with the status only

@@ -120,6 +120,9 @@ def steps(drv: Driver, inst: Instance, pts, k0: int = 0, k1: Optional[int] = Non
             raise fail(f"{what}: fmi3DoStep returned earlyReturn = true at t = {t0:g} s, but the instance was "
                        f"created with earlyReturnAllowed = false (FMI 3.0 §2.3.1: only then may fmi3DoStep return "
                        f"early)", call)
+        if inst.last_step.event and not inst.event_mode:
+            raise fail(f"{what}: fmi3DoStep returned eventHandlingNeeded = true at t = {t0:g} s, but the instance "
+                       f"was created with eventModeUsed = false (FMI 3.0 §4.2.1: it must not be signalled then)", call)
         end = inst.end_time(st, t0, t1)
         if st > WARNING:
             if end is not None:
@@ -701,7 +704,7 @@ def _flag(name: str, what: str):
 register(Check("run.start_values", "standalone run with start values: fmi2OK and finite outputs",
                "FMI 2.0.4 §2.1.3 status codes, §4.2.2 fmi2DoStep, §4.2.3 fmi2Terminated", klass=REQUIRED,
                quote=f"{Q.OK2}; {Q.TERMINATED2}", clause3="FMI 3.0 §2.2.3 status codes, §4.2.1 fmi3DoStep",
-               quote3=Q.OK3))
+               quote3=f"{Q.OK3} {Q.EARLY3} {Q.EVENT_NEEDED3} {Q.TERMINATE_DS3}"))
 register(Check("run.stop_time", "the stop time is hit exactly, a step past it is refused",
                "FMI 2.0.4 §2.1.6 fmi2SetupExperiment (stopTimeDefined)", klass=ADVISORY, quote=Q.STOP2,
                clause3="FMI 3.0 §2.3.2 fmi3EnterInitializationMode (stopTimeDefined)", quote3=Q.STOP3,
