@@ -33,6 +33,8 @@ DOSTEP3 = ("communicationStepSize is the communication step size (h_i). communic
            "FMU is expected to compute until time t_{i+1} = t_i + h_i. [...] At the first call of fmi3DoStep, "
            "currentCommunicationPoint must be equal to the argument startTime of fmi3EnterInitializationMode.")
 EARLY3 = ("earlyReturn = fmi3True is only allowed if earlyReturnAllowed = fmi3True in fmi3InstantiateCoSimulation.")
+CONFIG3 = ("Step Mode: fmi3EnterConfigurationMode must not be called if the FMU contains no tunable structural "
+           "parameters (i.e. with causality= structuralParameter and variability = tunable).")
 EVENT_NEEDED3 = ("eventHandlingNeeded = fmi3True must not be signalled, if the importer indicates to not support "
                  "EventMode by eventModeUsed = fmi3False.")
 TERMINATE_DS3 = "When terminateSimulation = fmi3True, the FMU requests to stop the simulation."

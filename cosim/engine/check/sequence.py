@@ -229,6 +229,22 @@ def _c_h_huge(drv):
     return Outcome(PASS, f"fmi2DoStep with communicationStepSize = 1e300 returned {status_name(st)}", call)
 
 
+def _c_configuration_mode(drv):
+    inst = _stepping(drv)
+    st = inst._traced("fmi3EnterConfigurationMode", "", lambda: inst.host.call("fmi3EnterConfigurationMode"))
+    return _refused(inst, st, "fmi3EnterConfigurationMode in Step Mode, with no tunable structural parameter",
+                    _next_step(drv, inst))
+
+
+def _no_reconfiguration(m, o):
+    if not m.v3:
+        return "FMI 2.0 has no configuration mode"
+    tunable = [v.name for v in m.variables("structuralParameter") if v.variability == "tunable"]
+    if tunable:
+        return f"tunable structural parameters {tunable[:3]}: reconfiguration is legal here (not exercised)"
+    return None
+
+
 def _c_unknown_vr(drv):
     inst = _stepping(drv)
     vr = max(v.valueReference for v in drv.model.md.modelVariables) + 1000
@@ -306,6 +322,11 @@ CASES: dict[str, tuple] = {
     "sequence.dostep_h_huge": ("fmi2DoStep with h = 1e300 returns (any status)", DO_STEP + " (hc_i > 0)",
                                _c_h_huge, _ALWAYS, Q.DOSTEP2, DOSTEP3, Q.DOSTEP3,
                                None, True),
+    "sequence.enter_configuration_mode": ("fmi3EnterConfigurationMode without tunable structural parameters is "
+                                          "refused", "FMI 2.0.4 §4.2.4 (FMI 2.0 has no configuration mode)", _c_configuration_mode,
+                                          _no_reconfiguration, "Summary: FMI 2.0 has no configuration mode.",
+                                          "FMI 3.0 §4.2.1 Step Mode, fmi3EnterConfigurationMode", Q.CONFIG3, None,
+                                          False),
     "sequence.unknown_value_reference": ("fmi2GetReal of an undefined value reference is refused",
                                          "FMI 2.0.4 §2.1.7 getting values (vr must be defined)",
                                          _c_unknown_vr, _ALWAYS, VR2, "FMI 3.0 §2.2.6 getting values",
