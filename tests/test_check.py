@@ -498,3 +498,47 @@ def test_fmi_1_and_model_exchange_only_get_one_clear_line(tmp_path, cfmu_fmus):
                 z.writestr(item, text if item == "modelDescription.xml" else src.read(item))
         f = check_fmus([fmu], Options(), ["static.validate"]).fmus[0]
         assert not f.readable and expected in f.error and "\n" not in f.error, f.error
+
+
+@pytest.fixture(scope="module")
+def tiny3(tmp_path_factory) -> Path:
+    """The host layer's tiny FMI 3.0 FMU (tests/fmihost), built as tests/test_fmihost.py builds it; its parameter
+    ``mode`` selects a misbehaviour (1: ends the simulation at 0.5 s, 3: returns early without being allowed to)."""
+    import re
+    import subprocess
+    import zipfile
+
+    import fmpy
+
+    src = HERE / "fmihost"
+    out = tmp_path_factory.mktemp("tiny3")
+    obj = out / "tiny3.o"
+    subprocess.run(["cc", "-c", "-fPIC", "-O1", "-I", str(Path(fmpy.__file__).parent / "c-code"),
+                    str(src / "tiny3.c"), "-o", str(obj)], check=True)
+    defined = set(re.findall(r"\bT (fmi3\w+)", subprocess.run(["nm", "-g", "--defined-only", str(obj)],
+                                                               capture_output=True, text=True, check=True).stdout))
+    stubs = out / "stubs3.c"
+    stubs.write_text("".join(f"void *{n}(void) {{ return 0; }}\n" if n.startswith("fmi3Instantiate") else
+                             f"int {n}(void) {{ return 3; }}\n"
+                             for n in sorted({n for n in dir(fmpy.fmi3.FMU3Slave) if n.startswith("fmi3")} - defined)))
+    so = out / "Fmi3Tiny.so"
+    subprocess.run(["cc", "-shared", "-fPIC", str(obj), str(stubs), "-o", str(so)], check=True)
+    fmu = out / "Fmi3Tiny.fmu"
+    with zipfile.ZipFile(fmu, "w") as z:
+        z.write(src / "modelDescription.xml", "modelDescription.xml")
+        z.write(so, f"binaries/{fmpy.platform_tuple}/Fmi3Tiny.so")
+    return fmu
+
+
+def test_fmi3_early_return_without_permission_fails_and_terminate_simulation_ends_the_run(tiny3):
+    only = ["run.start_values", "steps.variable"]
+    early = check_fmus([tiny3], Options(parameters={"mode": 3}), only)
+    o = dict((c.id, o) for c, o in early.fmus[0].results)
+    assert early.exit_status == 1 and o["run.start_values"].status == FAIL
+    assert "earlyReturn = true" in o["run.start_values"].evidence and "fmi3DoStep" in o["run.start_values"].call
+    assert o["steps.variable"].status == SKIPPED                       # the same defect fails one check
+    stop = check_fmus([tiny3], Options(parameters={"mode": 1}), only)
+    o = dict((c.id, o) for c, o in stop.fmus[0].results)
+    assert stop.exit_status == 0 and o["run.start_values"].status == PASS
+    assert o["run.start_values"].details["ended_at"] == pytest.approx(0.5)
+    assert o["steps.variable"].status == SKIPPED and "terminateSimulation" in o["steps.variable"].evidence
