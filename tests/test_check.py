@@ -373,6 +373,15 @@ def test_the_cli_refuses_options_that_measure_nothing(broken_fmus, tmp_path, cap
     assert len(err) == 1 and args[0].lstrip("-").split("-")[0] in err[0], err
 
 
+def test_out_that_is_a_file_is_refused(broken_fmus, tmp_path, capsys):
+    from cosim.cli import main
+
+    f = tmp_path / "report"
+    f.write_text("mine")
+    assert main(["check", str(broken_fmus["CheckToyGood"]), "--only", "static", "--out", str(f)]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err and f.read_text() == "mine"
+
+
 def test_inputs_with_nan_are_refused_naming_the_file_and_row(broken_fmus, tmp_path, capsys):
     from cosim.cli import main
 

@@ -68,6 +68,10 @@ def main(args: argparse.Namespace) -> int:
             print(f"check: --set {item!r}: write NAME=VALUE, e.g. --set gm_tau=5", file=sys.stderr)
             return 2
         pairs.append((name.strip(), value.strip()))
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        print(f"check: --out {args.out} is a file, not a directory; give a directory for report.json and report.md",
+              file=sys.stderr)
+        return 2
     try:
         opts = Options(stop_time=args.stop_time, step=args.step, inputs=args.inputs, ref=args.ref,
                        timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles, parameters=tuple(pairs),
@@ -85,6 +89,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     print(table(report))
     if args.out:
-        pj, pm = write_reports(report, Path(args.out))
+        try:
+            pj, pm = write_reports(report, Path(args.out))
+        except OSError as exc:
+            print(f"check: cannot write the reports into {args.out}: {exc.strerror or exc}", file=sys.stderr)
+            return max(1, report.exit_status)
         print(f"written: {pj}, {pm}")
     return report.exit_status
