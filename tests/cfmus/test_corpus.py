@@ -119,6 +119,21 @@ def test_builder_tables_match_the_archives(cfmu_fmus, cfmus_build):
         is False
 
 
+def test_builder_refuses_what_it_cannot_build(cfmus_build, tmp_path):
+    with pytest.raises(ValueError, match="unknown corpus model 'Gian'; choose one of Gain,"):
+        cfmus_build.build("Gian", 2, tmp_path)
+    with pytest.raises(ValueError, match="Types is built for FMI 3 only, not 2"):
+        cfmus_build.build("Types", 2, tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_builder_is_deterministic(cfmu_fmus, cfmus_build, tmp_path):
+    """A rebuilt FMU has the same model description (and so the same GUID) as the session's."""
+    again = cfmus_build.build("Gain", 3, tmp_path)
+    assert again.name == "Gain3.fmu"
+    assert read_model_description(str(again)).guid == read_model_description(str(cfmu_fmus["Gain3"])).guid
+
+
 @pytest.mark.parametrize("ident", ["Gain2", "Gain3"])
 def test_gain_simulates(cfmu_fmus, ident):
     r = simulate_fmu(str(cfmu_fmus[ident]), start_values={"u": 2.0, "k": 0.5, "offset": 0.25})
@@ -274,6 +289,23 @@ def test_selfstop3_terminate_simulation(cfmu_fmus, tmp_path):
     fmu.terminate()
     fmu.freeInstance()
     assert logs.errors() == []
+
+
+def test_selfstop3_early_return(cfmu_fmus, tmp_path):
+    """With earlyReturnAllowed, the step that ends inside returns early at t_end, and fmpy labels the row t_end."""
+    logs = Logs()
+    md = read_model_description(str(cfmu_fmus["SelfStop3"]))
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(cfmu_fmus["SelfStop3"], tmp_path / "s"),
+                    modelIdentifier="SelfStop3", instanceName="t")
+    fmu.instantiate(loggingOn=True, earlyReturnAllowed=True, logMessage=logs.fmi3())
+    start(fmu, stop=1.0)
+    flags = [fmu.doStep(k * 0.1, 0.1) for k in range(6)]
+    assert [f[2] for f in flags] == [False] * 5 + [True] and flags[-1][1] is True
+    assert flags[-1][3] == pytest.approx(0.55)
+    fmu.terminate()
+    fmu.freeInstance()
+    r = simulate_fmu(str(cfmu_fmus["SelfStop3"]), early_return_allowed=True)
+    assert r["time"][-1] == pytest.approx(0.55) and r["elapsed"][-1] == pytest.approx(0.55)
 
 
 @pytest.mark.parametrize("ident, refuses", [("StopStrict2", True), ("StopStrict3", True), ("StopLax2", False),
