@@ -42,7 +42,7 @@ import math
 from . import dynamic, sequence, static  # noqa: F401  (register the checks)
 from .driver import read_trace, status_name
 from .model import FmuUnreadable, Model, Options, read_model
-from .registry import ADVISORY, FAIL, NA, PASS, REQUIRED, SKIPPED, WARN, Check, Outcome, select
+from .registry import ADVISORY, FAIL, NA, PASS, SKIPPED, WARN, Check, Outcome, select
 
 __all__ = ["FmuReport", "Report", "check_fmus", "run_child", "OptionsError"]
 
