@@ -19,7 +19,7 @@ from fmpy.util import read_csv
 from auvppc.control import PpcParams
 from cosim import scenarios
 from cosim.cli import main as cli_main
-from cosim.compare import metrics as M
+from cosim.analysis import metrics as M
 from cosim.compare.swap import controller_component, roles_of, swap_controller
 from cosim.engine.system import validate
 
@@ -88,7 +88,7 @@ def _effort(tau, t, ss) -> dict:
 
 
 def recompute(rows: np.ndarray, funnels: dict, steady_from: float, roles: dict) -> dict:
-    """The figures of one run, row by row, from the CSV (see cosim/compare/metrics.py for the definitions)."""
+    """The figures of one run, row by row, from the CSV (see docs/metrics.md for the definitions)."""
     p, ref, c, alloc = roles["plant"], roles["reference"], roles["controller"], roles["allocator"]
     t = [float(x) for x in rows["time"]]
     e_d, e_o, e_t = [], [], []

@@ -241,7 +241,7 @@ def comparison_errors_figure(runs: Sequence[tuple[str, np.ndarray, Mapping[str, 
     ----------
     runs : sequence of (label, t, errors)
         ``t`` [s], shape (n,); ``errors`` with ``e_d`` [m], ``e_o``, ``e_t``
-        [1] of shape (n,) (e.g. :func:`cosim.compare.metrics.tracking_errors`).
+        [1] of shape (n,) (e.g. :func:`cosim.analysis.metrics.tracking_errors`).
     path : Path
         The PNG to write.
     params : PpcParams

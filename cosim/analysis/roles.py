@@ -15,16 +15,19 @@ model                  role
 ``WrenchAllocator``    ``allocator``
 =====================  ===============
 
-The first component (in declaration order) of a model of a role takes it.  Used by the studies
-(:mod:`cosim.verify`, :mod:`cosim.campaign`) and the CLI.
+The first component (in declaration order) of a model of a role takes it.  :class:`Roles`
+holds the names a closed-loop study needs (controller, plant, reference, allocator);
+verify, campaign, compare, the study runner and the CLI all look roles up here.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-__all__ = ["MODEL_ROLES", "RoleError", "model_of", "by_model", "roles", "controller_params"]
+__all__ = ["MODEL_ROLES", "LOOP_ROLES", "RoleError", "Roles", "model_of", "by_model", "roles", "loop_roles",
+           "controller_params"]
 
 #: Role of each of our models (our choice of names; the paper's blocks).
 MODEL_ROLES: dict[str, str] = {"AuvPlant": "plant", "PpcController": "controller",
@@ -33,8 +36,31 @@ MODEL_ROLES: dict[str, str] = {"AuvPlant": "plant", "PpcController": "controller
                                "WrenchAllocator": "allocator"}
 
 
+#: The roles of the paper's closed loop: what verification needs in a scenario.
+LOOP_ROLES = ("plant", "controller", "disturbance", "reference")
+
+
 class RoleError(ValueError):
     """A system lacks a component that a study needs."""
+
+
+@dataclass(frozen=True)
+class Roles:
+    """Component names of a closed loop, by the part they play.
+
+    Parameters
+    ----------
+    controller, plant, reference
+        Instance names of the controller (``tau.*`` out), the plant
+        (``pose.*`` out) and the reference (``ref.*`` out).
+    allocator
+        Instance name of a wrench allocator (``sat.*`` flags), or None.
+    """
+
+    controller: str = "controller"
+    plant: str = "plant"
+    reference: str = "reference"
+    allocator: str | None = None
 
 
 def model_of(component: Any) -> str:
@@ -80,6 +106,15 @@ def roles(system: Any, required: Iterable[str] = ()) -> dict[str, str]:
                         + ", ".join(want.get(m, m) for m in missing)
                         + f"; components: {', '.join(c.name for c in system.components)})")
     return out
+
+
+def loop_roles(system: Any, controller: str | None = None) -> Roles:
+    """The :class:`Roles` of ``system``: each role's component (:func:`roles`), the usual
+    instance name where the role is missing; ``controller`` overrides the controller's name."""
+    found = roles(system)
+    return Roles(controller=controller or found.get("controller", "controller"),
+                 plant=found.get("plant", "plant"), reference=found.get("reference", "reference"),
+                 allocator=found.get("allocator"))
 
 
 def controller_params(system: Any) -> tuple[str, dict[str, Any]]:

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..engine.io import write_text
 from ..analysis.exits import CHANNELS
+from ..analysis.records import write_json
 from ..analysis.plots import save
 from .spec import EARLY_EXIT_S, OUTCOMES, CampaignSpec, Parameter
 from .targets import base_system
@@ -395,7 +396,7 @@ def write_reports(spec: CampaignSpec, rows: list[dict[str, Any]], out: Path, wal
     summary.update(out_dir=str(out), base_system={"scenario": str(spec.scenario_path()), "step": system.step,
                                                   "stop_time": system.stop_time, "algorithm": system.algorithm})
     files = [out / "campaign.csv", out / "summary.json", out / "campaign.md"]
-    write_text(out / "summary.json", json.dumps(summary, indent=2, default=_json_default))
+    write_json(out / "summary.json", summary, indent=2)
     if any(_finite(r.get("peak_max")) for r in rows):
         try:
             files.append(plot_peaks(rows, out / "peaks.png"))
@@ -457,11 +458,3 @@ def rebuild_reports(spec: CampaignSpec, out_dir: str | Path, fmu_dir: str | Path
             if k in old}
     keep["rebuilt_from_csv"] = True
     return write_reports(spec, rows, out, old.get("wall_time_s"), base_system(spec, fmu_dir=fmu_dir), keep)
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serializable: {type(o).__name__}")

@@ -4,7 +4,8 @@
 Run i is the base system with the overrides of its draw (:func:`.targets.sample`);
 it is co-simulated by :func:`cosim.engine.master.run` in a worker of the shared
 pool (:mod:`cosim.studies.pool`) or on a Dask cluster (:mod:`.dask_backend`), and reduced
-to one row (:func:`_metrics`).  Rows stream into :class:`.store.Store` as they
+to one row (:func:`cosim.analysis.metrics.funnel_row`, through the study runner
+:mod:`cosim.studies.runner`).  Rows stream into :class:`.store.Store` as they
 finish, in whatever order.
 """
 
@@ -23,13 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-import numpy as np
-
+from ..analysis.exits import CHANNELS
+from ..analysis.metrics import funnel_row
+from ..analysis.records import versions
 from ..engine.io import write_text
-from ..analysis.exits import CHANNELS, first_exit, is_strict_exit
-from ..studies.pool import Crash, Failure, Pool
+from ..studies.runner import Case, Outcome, execute, one_line, run_cases
 from .spec import MAX_ERROR_CHARS, CampaignSpec, CampaignSpecError, _default_out
-from .store import MANIFEST, CampaignStateError, ColumnSpec, Store, manifest_differences, versions
+from .store import MANIFEST, CampaignStateError, ColumnSpec, Store, manifest_differences
 from .targets import _param, _roles, _variables, base_system, check_spec, plausibility, run_overrides, sample
 
 log = logging.getLogger("cosim.campaign")
@@ -77,154 +78,94 @@ class CampaignResult:
 
 
 def _short(text: str) -> str:
-    text = " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
-    return text if len(text) <= MAX_ERROR_CHARS else text[:MAX_ERROR_CHARS] + " ..."
-
-
-def _metrics(data: np.ndarray, ctrl: str, plant: str, step: float, steady_from: float | None,
-             controller_params: Mapping[str, Any], error: Any = None) -> dict[str, Any]:
-    """Figures of merit of one (possibly partial) recorded run."""
-    row: dict[str, Any] = {}
-    names = data.dtype.names or ()
-    n = len(data)
-    row["t_end"] = float(data["time"][-1]) if n else None
-    for ch in CHANNELS:
-        col = f"{ctrl}.xi_peak.{ch}"
-        row[f"peak_{ch}"] = float(data[col][-1]) if n and col in names else None
-    peaks = {ch: row[f"peak_{ch}"] for ch in CHANNELS if row[f"peak_{ch}"] is not None}
-    if peaks:
-        worst = max(peaks, key=lambda c: (peaks[c] if math.isfinite(peaks[c]) else math.inf))
-        row["peak_max"], row["worst_channel"] = peaks[worst], worst
-        row["margin"] = 1.0 - peaks[worst]
-    else:
-        row["peak_max"] = row["worst_channel"] = row["margin"] = None
-    vcol = f"{ctrl}.funnel.violations"
-    row["violations"] = int(data[vcol][-1]) if n and vcol in names else None
-    row["first_exit_t"] = row["first_exit_channels"] = row["first_exit_source"] = None
-    ex = first_exit(data, ctrl, step)
-    if ex is not None:
-        row["first_exit_t"], row["first_exit_channels"], row["first_exit_source"] = ex.time, ex.label, ex.source
-    elif error is not None and is_strict_exit(error, ctrl):
-        # the discarded step is not recorded: its time from the error (data), the
-        # channel nearest its bound at the last recorded point
-        last = {ch: abs(float(data[f"{ctrl}.xi.{ch}"][-1])) for ch in CHANNELS
-                if n and f"{ctrl}.xi.{ch}" in names}
-        row["first_exit_t"] = float(error.time)
-        row["first_exit_channels"] = max(last, key=last.get) if last else None
-        row["first_exit_source"] = "strict"
-    row["ss_from"] = row["e_d_min"] = row["e_d_max"] = row["e_d_final"] = None
-    if n:
-        t = data["time"]
-        if steady_from is None:
-            from auvppc.control import PpcParams
-
-            from ..analysis.metrics import settling_time
-
-            cp = {k: v for k, v in controller_params.items() if k != "strict"}
-            t_settle = settling_time(PpcParams(**cp))
-            t0, t1 = float(t[0]), float(t[-1])
-            ss = t_settle if t_settle <= t1 else t0 + 0.75 * (t1 - t0)
-        else:
-            ss = steady_from
-        mask = t >= ss - 1e-9
-        ecol = f"{ctrl}.err.e_d"
-        if ecol in names and mask.any():
-            e = data[ecol][mask]
-            row.update(ss_from=float(ss), e_d_min=float(e.min()), e_d_max=float(e.max()), e_d_final=float(e[-1]))
-    for s in ("u", "v", "w", "p"):
-        col = f"{plant}.nu.{s}"
-        row[f"max_abs_{s}"] = float(np.max(np.abs(data[col]))) if n and col in names else None
-    return row
+    return one_line(text, MAX_ERROR_CHARS)
 
 
 def _record_patterns(ctrl: str, plant: str) -> tuple[str, ...]:
     return (f"{ctrl}.xi_peak.*", f"{ctrl}.funnel.*", f"{ctrl}.xi.*", f"{ctrl}.err.e_d", f"{plant}.nu.*")
 
 
-def _prepare(task: Mapping[str, Any]):
-    """The run's system, with its recording (every ``record_interval``, or every step for replay)."""
-    from ..engine.system import apply_overrides
+def _case(task: Mapping[str, Any]) -> Case:
+    """Run ``task`` as a :class:`cosim.studies.runner.Case`: the base system with the run's
+    overrides, recorded every ``record_interval`` (every step and every variable for replay)."""
+    full = bool(task.get("full"))
+    return Case(task["run"], system=task["system"], overrides=task["overrides"],
+                record=("*",) if full else _record_patterns(task["controller"], task["plant"]),
+                record_interval=0.0 if full else task["record_interval"], priority=task["run"],
+                extra={k: task[k] for k in ("controller", "plant", "record_interval", "steady_from", "full",
+                                            "_test_exit") if k in task})
 
-    system = apply_overrides(task["system"], task["overrides"])
-    ctrl, plant = task["controller"], task["plant"]
-    m = max(1, int(round(task["record_interval"] / system.step)))
-    if task.get("full"):
-        system = system.replace(output_interval=system.step, record=("*",))
-    else:
-        system = system.replace(output_interval=m * system.step, record=_record_patterns(ctrl, plant))
-    return system, m
+
+def _prepare(task: Mapping[str, Any]):
+    """The run's system as recorded, and the steps per campaign sample."""
+    system = _case(task).load()
+    return system, max(1, int(round(task["record_interval"] / system.step)))
 
 
 def _worker(task: dict[str, Any]) -> dict[str, Any]:
-    """Run one perturbed system; never raises (a failure is a row).
+    """Run one perturbed system; never raises (a failure is a row)."""
+    return _run_case(_case(task))
 
-    With ``task["full"]`` (replay) every step and every variable is
+
+def _run_case(case: Case) -> dict[str, Any]:
+    """One campaign row of ``case`` (worker side; never raises).
+
+    With ``extra["full"]`` (replay) every step and every variable is
     recorded, the figures come from every ``record_interval``-th row (the
     campaign's samples, so they are bitwise the campaign's), and the
     ``Result`` is returned as ``row["_result"]``.
     """
-    from ..engine.errors import CosimError, SystemDescriptionError
-    from ..engine.master import run
+    from ..engine.errors import CosimError
 
     t0 = time.perf_counter()
-    if task.get("_test_exit") is not None:  # test hook: a worker that dies (tests/test_campaign.py)
-        os._exit(int(task["_test_exit"]))
-    row: dict[str, Any] = {"run": task["run"], "pid": os.getpid()}
-    ctrl, plant = task["controller"], task["plant"]
+    x = case.extra
+    if x.get("_test_exit") is not None:  # test hook: a worker that dies (tests/test_campaign.py)
+        os._exit(int(x["_test_exit"]))
+    row: dict[str, Any] = {"run": case.id, "pid": os.getpid()}
+    ctrl, plant = x["controller"], x["plant"]
+    r = execute(case, controller=ctrl)
     try:
-        system, m = _prepare(task)
-        cp = dict(system.component(ctrl).parameters)
-        try:
-            result = run(system)
-            error = None
-        except CosimError as exc:
-            result, error = exc.result, exc
-        data = result.data if result is not None else np.zeros(0, dtype=[("time", float)])
-        if task.get("full"):
-            data = data[::m]
-        row.update(_metrics(data, ctrl, plant, system.step, task["steady_from"], cp, error))
-        row["steps"] = int(result.steps) if result is not None else 0
-        row["setup_s"] = (result.timings or {}).get("setup") if result is not None else None
-        if error is None:
-            failed = (row["violations"] or 0) > 0 or (row["peak_max"] is not None and row["peak_max"] >= 1.0)
-            row["outcome"] = "funnel-exit" if failed else "pass"
+        if r.outcome is Outcome.INVALID:
+            row.update(outcome=r.outcome.campaign_word, error=_short(str(r.error)))
+        elif r.system is None or (r.result is None and not isinstance(r.error, CosimError)):
+            raise r.error  # the study's own failure: its text and traceback below
         else:
-            row["error"] = _short(str(error))
-            if error.call != "fmi2DoStep" and row["steps"] == 0:
-                row["outcome"] = "init-failed"
-            elif is_strict_exit(error, ctrl):
-                row["outcome"] = "funnel-exit"
-            else:
-                row["outcome"] = "sim-failed"
-        if task.get("full"):
-            row["_result"] = result
-    except SystemDescriptionError as exc:
-        row.update(outcome="invalid", error=_short(str(exc)))
+            cp = dict(r.system.component(ctrl).parameters)
+            data = r.data
+            if x.get("full"):
+                data = data[::max(1, int(round(x["record_interval"] / r.system.step)))]
+            row.update(funnel_row(data, ctrl, plant, r.system.step, x["steady_from"], cp, r.error))
+            row["steps"] = r.steps
+            row["setup_s"] = (r.result.timings or {}).get("setup") if r.result is not None else None
+            row["outcome"] = r.outcome.campaign_word
+            if r.error is not None:
+                row["error"] = _short(str(r.error))
+            if x.get("full"):
+                row["_result"] = r.result
     except Exception as exc:  # a bug: keep the text, lose nothing else
-        row.update(outcome="error", error=_short(f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+        row.update(outcome=Outcome.ERROR.campaign_word, error=_short(f"{type(exc).__name__}: {exc}\n{tb}"))
     row["wall_s"] = time.perf_counter() - t0
     return row
 
 
+def _failed_row(case: Case, outcome: Outcome, message: str) -> dict[str, Any]:
+    row = {"run": case.id, "outcome": outcome.campaign_word, "error": _short(message)}
+    if outcome is Outcome.CRASHED:
+        row["wall_s"] = None
+    return row
+
+
 def _crashed_row(run: int, why: Any) -> dict[str, Any]:
-    return {"run": run, "outcome": "crashed", "wall_s": None, "error": _short(str(why))}
+    return _failed_row(Case(run), Outcome.CRASHED, str(why))
 
 
 def _execute(tasks: list[dict[str, Any]], workers: int, on_row: Callable[[dict[str, Any]], None]) -> None:
-    """Run the tasks on the shared pool, at most ``workers`` in flight, by run
-    index; a worker that dies is retried once, and a second death is a
-    ``crashed`` row.  Leaving by an exception (an interruption) terminates
+    """Run the tasks on the shared pool (:func:`cosim.studies.runner.run_cases`), at most
+    ``workers`` in flight, by run index; a worker that dies is retried once, and a second
+    death is a ``crashed`` row.  Leaving by an exception (an interruption) terminates
     the workers."""
-    with Pool(workers, retries=1) as pool:
-        for t in tasks:
-            pool.submit(t["run"], _worker, (t,), priority=t["run"])
-        for run, value in pool.results():
-            if isinstance(value, Crash):
-                on_row(_crashed_row(run, f"{value} (the second time in a fresh worker)"))
-            elif isinstance(value, Failure):
-                on_row({"run": run, "outcome": "error", "error": _short(f"{value}\n{value.traceback}")})
-            else:
-                on_row(value)
+    run_cases([_case(t) for t in tasks], _run_case, workers, _failed_row, on_row=on_row)
 
 
 # --------------------------------------------------------------------------- columns

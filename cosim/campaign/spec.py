@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import scenarios
 from ..analysis.exits import CHANNELS  # noqa: F401  (re-exported)
+from ..studies.outcome import CAMPAIGN_WORDS
 
 
 
@@ -32,7 +33,8 @@ def _default_out() -> Path:
 
 SAMPLINGS = ("lhs", "random", "grid")
 KINDS = ("scale", "uniform", "integers", "choice", "scale_choice", "offset")
-OUTCOMES = ("pass", "funnel-exit", "init-failed", "sim-failed", "invalid", "crashed", "error")
+#: The outcome column's words, in report order (:data:`cosim.studies.outcome.CAMPAIGN_WORDS`).
+OUTCOMES = tuple(CAMPAIGN_WORDS.values())
 #: Virtual targets and their units (expanded by :func:`run_overrides`).
 VIRTUAL = {"initial.yaw": "deg", "initial.pitch": "deg", "initial.roll": "deg",
            "current.speed": "m/s", "current.direction": "deg"}

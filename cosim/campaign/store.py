@@ -25,7 +25,7 @@ import shutil
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-__all__ = ["ColumnSpec", "Store", "manifest_differences", "read_parquet_rows", "versions", "MANIFEST",
+__all__ = ["ColumnSpec", "Store", "manifest_differences", "read_parquet_rows", "MANIFEST",
            "CampaignStateError"]
 
 MANIFEST = "manifest.json"
@@ -181,20 +181,6 @@ class Store:
         for d in ("rows", "fmus"):
             if (out / d).is_dir():
                 shutil.rmtree(out / d)
-
-
-def versions() -> dict[str, str]:
-    """Versions of the packages that decide a run's numbers."""
-    import platform
-    from importlib import metadata
-
-    out = {"python": platform.python_version()}
-    for dist in ("auv-ppc-cosim", "fmpy", "pythonfmu", "numpy", "scipy"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "absent"
-    return out
 
 
 def manifest_differences(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list[str]:

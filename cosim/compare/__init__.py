@@ -6,13 +6,14 @@ runs the scenario once per controller in the controller's place and writes
 ``compare_effort.png``; ``--plants perturbed`` runs the perturbed slender
 plants instead (``plants.json``, ``plants.md``).
 
-Units: :mod:`.metrics` (pure: figures of merit from recorded rows),
-:mod:`.swap` (a controller put in a loaded system's place), :mod:`.runner`
-(runs and reports), :mod:`.plants` (the perturbed-plant study, in spawned
-worker processes), :mod:`.cli` (``add_arguments``, ``main``).
+Units: :mod:`.swap` (a controller put in a loaded system's place), :mod:`.runner`
+(runs and reports), :mod:`.plants` (the perturbed-plant study, cases of
+:mod:`cosim.studies.runner`), :mod:`.cli` (``add_arguments``, ``main``); the figures of
+merit are :func:`cosim.analysis.metrics.controller_metrics`.
 """
 
-from .metrics import Roles, controller_metrics, funnel_rho, tracking_errors
+from ..analysis.metrics import controller_metrics, funnel_rho, tracking_errors
+from ..analysis.roles import Roles
 from .runner import COMPARISON_FILES, compare, markdown, ppc_params, run_controller, steady_window
 from .swap import CONTROLLERS, roles_of, swap_controller
 

@@ -9,24 +9,23 @@ plant itself, docs/facts.md §3).  Each case runs with every
 controller, untouched: PPC with the scenario's parameters, LOS-PID with
 its nominal tuning.  Nothing is tuned per plant.
 
-Each run is reduced in its worker process to one row (:func:`row`) of
-:func:`.metrics.controller_metrics`; no recording is kept.  The workers are spawned
-processes (pythonfmu FMUs share one interpreter per process, so threads
-would not help).
+Each run is a case of the study runner (:mod:`cosim.studies.runner`, on the
+shared pool), reduced in its worker process to one row (:func:`row`) of
+:func:`cosim.analysis.metrics.controller_metrics` with its outcome; no recording is kept.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import itertools
-import multiprocessing
 import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215
 
-from .runner import _f  # one cell formatter for both tables
+from ..analysis.records import cell as _f
+from ..studies.runner import Case, Outcome, execute, one_line
+from ..studies.runner import run_cases as run_cases_on_pool
 from .swap import CONTROLLERS
 
 __all__ = ["FACTORS", "plant_cases", "row", "run_case", "run_cases", "study", "markdown"]
@@ -91,20 +90,35 @@ def row(m: Mapping[str, Any]) -> dict[str, Any]:
 def run_case(scenario: str, overrides: Mapping[str, Any], controller: str,
              fmu_dir: str | None = None) -> dict[str, Any]:
     """Run ``scenario`` with ``overrides`` and ``controller`` in its place; one :func:`row`."""
-    from .. import scenarios
-    from .runner import ppc_params, run_controller, steady_window
+    return _row_of(Case((scenario, controller), scenario=scenario, overrides=dict(overrides), fmu_dir=fmu_dir,
+                        extra={"controller": controller}))
 
-    system = scenarios.load(scenario, dict(overrides), fmu_dir=fmu_dir)
-    params, _ = ppc_params(system)
-    r = run_controller(system, controller)
-    from .metrics import controller_metrics
 
-    out = row(controller_metrics(r.data, params, steady_window(params, system.stop_time), r.roles))
-    out["completed"] = r.failure is None
+def _row_of(case: Case) -> dict[str, Any]:
+    """:func:`row` of one case, with its outcome (:class:`cosim.studies.runner.Outcome`)."""
+    from ..analysis.metrics import controller_metrics
+    from ..engine.errors import CosimError
+    from .runner import ppc_params, steady_window
+    from .swap import swap_controller
+
+    key = case.extra["controller"]
+    loaded = []
+
+    def swap(system):
+        loaded.append(system)  # PPC's funnels judge every controller: take them before the swap
+        return swap_controller(system, CONTROLLERS[key])
+
+    r = execute(case, prepare=swap)
+    if r.error is not None and not isinstance(r.error, CosimError):  # not a run of the FMUs: a failed row
+        raise r.error
+    params, _ = ppc_params(loaded[0])
+    out = row(controller_metrics(r.data, params, steady_window(params, r.system.stop_time), r.roles))
+    out["completed"] = r.error is None
+    out["outcome"] = r.outcome.value
     if "held" in out:  # a run that stopped early did not hold its funnel to the end
         out["held"] = bool(out["held"] and out["completed"])
-    if r.failure:
-        out["failure"] = r.failure["message"][:200]
+    if r.error is not None:
+        out["failure"] = str(r.error).splitlines()[0][:500][:200]
     viol = f"{r.roles.controller}.funnel.violations"
     if len(r.data) and viol in (r.data.dtype.names or ()):
         out["own_violations"] = int(r.data[viol][-1])
@@ -112,24 +126,27 @@ def run_case(scenario: str, overrides: Mapping[str, Any], controller: str,
     return out
 
 
-def _worker(job: tuple) -> dict[str, Any]:
-    label, scenario, overrides, controller, fmu_dir = job
+def _worker(case: Case) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
-        r = run_case(scenario, overrides, controller, fmu_dir)
+        r = _row_of(case)
     except Exception as exc:  # a row, never a lost study
-        r = {"completed": False, "failure": f"{type(exc).__name__}: {exc}"[:300],
+        r = {"completed": False, "outcome": Outcome.ERROR.value, "failure": f"{type(exc).__name__}: {exc}"[:300],
              "wall_s": time.perf_counter() - t0}
-    return {"plant": label, "controller": controller, **r}
+    return {"plant": case.extra["plant"], "controller": case.extra["controller"], **r}
+
+
+def _failed(case: Case, outcome: Outcome, message: str) -> dict[str, Any]:
+    return {"plant": case.extra["plant"], "controller": case.extra["controller"], "completed": False,
+            "outcome": outcome.value, "failure": one_line(message, 300), "wall_s": None}
 
 
 def run_cases(jobs: Sequence[tuple], workers: int = 2) -> list[dict[str, Any]]:
-    """Run ``(label, scenario, overrides, controller, fmu_dir)`` jobs in ``workers`` spawned processes, in order."""
-    if workers <= 1:
-        return [_worker(j) for j in jobs]
-    ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        return list(pool.map(_worker, jobs))
+    """Run ``(label, scenario, overrides, controller, fmu_dir)`` jobs on the study runner's pool, in order."""
+    cases = [Case(i, scenario=scenario, overrides=dict(ov), fmu_dir=fdir,
+                  extra={"plant": label, "controller": controller})
+             for i, (label, scenario, ov, controller, fdir) in enumerate(jobs)]
+    return run_cases_on_pool(cases, _worker, max(1, workers), _failed)
 
 
 def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
@@ -147,7 +164,7 @@ def study(scenario: str | Path, controllers: Sequence[str] = ("ppc", "los-pid"),
         A shortened horizon [s] (the steady-state window then follows
         :func:`.runner.steady_window`); default the scenario's.
     workers : int
-        Spawned worker processes (1: in this process).
+        Worker processes of the pool.
     overrides : mapping, optional
         Further overrides of the scenario (``--set``).
 

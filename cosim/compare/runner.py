@@ -2,7 +2,7 @@
 
 :func:`compare` runs the scenario once per controller (:mod:`.swap`), each
 run writing its ``results.csv`` and ``system.toml`` to ``<out>/<key>/``,
-reduces every recording to :func:`.metrics.controller_metrics` under the *same*
+reduces every recording to :func:`cosim.analysis.metrics.controller_metrics` under the *same*
 funnels (PPC's, from the scenario's ``PpcController`` parameters), and
 writes ``comparison.json``, ``comparison.md``, ``compare_errors.png``
 (e_d, e_o, e_t of every controller over PPC's funnels) and
@@ -14,7 +14,6 @@ failure and the metrics of whatever it recorded, never a lost comparison.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -23,8 +22,10 @@ import numpy as np
 
 from auvppc.control import PpcParams
 
+from ..analysis.metrics import ORIENTATION_CHANNELS, WRENCH, controller_metrics, tracking_errors
+from ..analysis.records import cell
+from ..analysis.roles import Roles
 from ..engine.system import System
-from .metrics import ORIENTATION_CHANNELS, WRENCH, Roles, controller_metrics, tracking_errors
 from .swap import CONTROLLERS, controller_component, roles_of, swap_controller
 
 __all__ = ["ControllerRun", "ppc_params", "steady_window", "run_controller", "compare", "comparison_record",
@@ -94,23 +95,18 @@ def run_controller(system: System, key: str, out_dir: Path | None = None) -> Con
     FMU failure is caught: the run keeps its partial recording and the failure.
     """
     from ..engine.errors import CosimError
-    from ..engine.master import run
+    from ..studies.runner import Case, execute
 
     sys_k = swap_controller(system, CONTROLLERS[key])
     roles = roles_of(sys_k)
-    t0 = time.perf_counter()
+    r = execute(Case(key, system=sys_k, out_dir=out_dir), controller=roles.controller)
+    if r.error is not None and not isinstance(r.error, CosimError):  # not a run's failure: the caller's to report
+        raise r.error
     failure = None
-    try:
-        res = run(sys_k, out_dir=out_dir)
-    except CosimError as exc:
-        failure = {"component": exc.component, "call": exc.call, "time": exc.time,
-                   "message": str(exc).splitlines()[0][:500]}
-        res = exc.result
-    wall = time.perf_counter() - t0
-    if res is None:
-        data = np.zeros(0, dtype=[("time", np.float64)])
-        return ControllerRun(key, CONTROLLERS[key], sys_k, roles, data, failure, wall, 0, out_dir)
-    return ControllerRun(key, CONTROLLERS[key], sys_k, roles, res.data, failure, wall, res.steps, out_dir)
+    if r.error is not None:
+        failure = {"component": r.error.component, "call": r.error.call, "time": r.error.time,
+                   "message": str(r.error).splitlines()[0][:500]}
+    return ControllerRun(key, CONTROLLERS[key], sys_k, roles, r.data, failure, r.wall_time, r.steps, out_dir)
 
 
 def comparison_record(system: System, runs: Sequence[ControllerRun], params: PpcParams, source: str,
@@ -124,7 +120,7 @@ def comparison_record(system: System, runs: Sequence[ControllerRun], params: Ppc
         "funnels": {"source": source, "rho_low": params.rho_low,
                     **{f"{p}_{ch}{s}": getattr(params, f"{p}_{ch}{s}")
                        for ch in ORIENTATION_CHANNELS for p, s in (("rho", "_0"), ("rho", "_inf"), ("l", ""))}},
-        "definitions": "cosim/compare/metrics.py (module docstring); errors recomputed from the recorded "
+        "definitions": "docs/metrics.md; errors recomputed from the recorded "
                        "plant pose and reference (eqs. (11)-(14)); integrals by the trapezoidal rule on the "
                        "recorded samples",
         "controllers": {},
@@ -149,13 +145,7 @@ def comparison_record(system: System, runs: Sequence[ControllerRun], params: Ppc
 
 
 def _f(v: Any, fmt: str = ".3g") -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float)):
-        return format(v, fmt)
-    return str(v)
+    return cell(v, fmt)
 
 
 def markdown(rec: Mapping[str, Any]) -> str:

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Mapping
 
 from ..engine.system import Component, System, model_description
-from .metrics import Roles
+from ..analysis.roles import Roles
 
 __all__ = ["CONTROLLERS", "CONTROLLER_MODELS", "roles_of", "controller_component", "swap_controller"]
 
@@ -55,11 +55,9 @@ def controller_component(system: System) -> Component:
 
 def roles_of(system: System) -> Roles:
     """Who is the controller, the plant, the reference and the allocator, by model."""
-    from ..analysis.roles import roles
+    from ..analysis.roles import loop_roles
 
-    found = roles(system)
-    return Roles(controller=controller_component(system).name, plant=found.get("plant", "plant"),
-                 reference=found.get("reference", "reference"), allocator=found.get("allocator"))
+    return loop_roles(system, controller=controller_component(system).name)
 
 
 def _variables(path: Path) -> tuple[set[str], set[str]]:

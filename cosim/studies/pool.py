@@ -1,6 +1,6 @@
 """One process pool for the studies: priorities, crash retry, clean ends.
 
-Used by :mod:`cosim.verify` and :mod:`cosim.campaign`.  Every worker is a
+Used by the study runner (:mod:`cosim.studies.runner`) and :mod:`cosim.verify`.  Every worker is a
 ``spawn`` process that runs one task at a time and stays alive for the next
 (so each keeps its own FMU extraction, :func:`cosim.engine.master.extracted_fmu`).
 

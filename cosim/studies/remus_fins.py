@@ -13,8 +13,8 @@ Three parts, each a function:
   rudder the mission needs (fin lift is linear in delta).  Above 1, no
   tuning of any controller can fly the mission at that point.
 - :func:`grid`: the scenario run over a small grid of tunings (funnel
-  tightness, kinematic and dynamic gains) in worker processes (spawn, 2 by
-  default), each reduced to one :func:`row`: peaks, first exit (time,
+  tightness, kinematic and dynamic gains) as cases of the study runner
+  (:mod:`cosim.studies.runner`, 2 workers by default), each reduced to one :func:`row`: peaks, first exit (time,
   channel), saturation time per actuator and the speed through the water
   at the exit.
 - :func:`main`: both, plus mission variants and a Munk check, written as
@@ -24,18 +24,19 @@ Three parts, each a function:
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import csv
 import itertools
-import json
 import math
-import multiprocessing
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+
+from ..analysis.records import cell, markdown_table, write_json
+from .runner import Case, Outcome, execute, one_line
+from .runner import run_cases as run_cases_on_pool
 
 SCENARIO = "remus100-fins"
 CHANNELS = ("d", "o", "t", "u", "q", "r")
@@ -179,45 +180,40 @@ def row(data: np.ndarray, controller: str = "controller", allocator: str = "allo
 def run_case(overrides: Mapping[str, Any], fmu_dir: str | None = None, keep_data: bool = False):
     """Run the scenario with ``overrides``; return ``(row, data or None)``.
 
-    A run the FMUs refuse to start (Sec. IV-A) is a row with ``init_error``.
+    A run the FMUs refuse to start (Sec. IV-A) is a row with ``init_error``;
+    every row has the run's ``outcome`` (:class:`cosim.studies.runner.Outcome`).
     """
-    from cosim import scenarios
     from cosim.engine.errors import CosimError
-    from cosim.engine.master import run
 
-    system = scenarios.load(SCENARIO, dict(overrides), fmu_dir=fmu_dir)
-    t0 = time.perf_counter()
+    r = execute(Case(SCENARIO, scenario=SCENARIO, overrides=dict(overrides), fmu_dir=fmu_dir))
+    if r.error is not None and not isinstance(r.error, CosimError):  # not a run of the FMUs: the caller's
+        raise r.error
+    if len(r.data) < 2:
+        return {"init_error": str(r.error).splitlines()[0][:300], "held": False, "outcome": r.outcome.value}, None
+    out = row(r.data)
+    out["outcome"] = r.outcome.value
+    out["wall_s"] = r.wall_time
+    out["us_per_step"] = r.wall_time / max(r.steps, 1) * 1e6
+    return out, (r.data if keep_data else None)
+
+
+def _worker(case: Case) -> dict:
     try:
-        result = run(system)
-    except CosimError as exc:
-        res = getattr(exc, "result", None)
-        if res is None or len(res.data) < 2:
-            return {"init_error": str(exc).splitlines()[0][:300], "held": False}, None
-        result = res
-    wall = time.perf_counter() - t0
-    r = row(result.data)
-    r["wall_s"] = wall
-    r["us_per_step"] = wall / max(result.steps, 1) * 1e6
-    return r, (result.data if keep_data else None)
-
-
-def _worker(args):
-    case, overrides, fmu_dir = args
-    try:
-        r, _ = run_case(overrides, fmu_dir)
+        r, _ = run_case(case.overrides, case.fmu_dir)
     except Exception as exc:  # a row, never a lost grid
-        r = {"error": f"{type(exc).__name__}: {exc}", "held": False}
-    return {**case, **r}
+        r = {"error": f"{type(exc).__name__}: {exc}", "held": False, "outcome": Outcome.ERROR.value}
+    return {**case.extra, **r}
+
+
+def _failed(case: Case, outcome: Outcome, message: str) -> dict:
+    return {**case.extra, "error": one_line(message, 300), "held": False, "outcome": outcome.value}
 
 
 def run_cases(cases: Sequence[tuple[dict, dict]], workers: int = 2, fmu_dir: str | None = None) -> list[dict]:
-    """Run ``(case labels, overrides)`` pairs in ``workers`` spawned processes, in order."""
-    jobs = [(case, ov, fmu_dir) for case, ov in cases]
-    if workers <= 1:
-        return [_worker(j) for j in jobs]
-    ctx = multiprocessing.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        return list(pool.map(_worker, jobs))
+    """Run ``(case labels, overrides)`` pairs on the study runner's pool, in order."""
+    jobs = [Case(i, scenario=SCENARIO, overrides=dict(ov), fmu_dir=fmu_dir, extra=dict(case))
+            for i, (case, ov) in enumerate(cases)]
+    return run_cases_on_pool(jobs, _worker, max(1, workers), _failed)
 
 
 def grid(base: Mapping[str, Any] | None = None, axes: Mapping[str, Sequence[float]] = GRID,
@@ -233,21 +229,9 @@ def grid(base: Mapping[str, Any] | None = None, axes: Mapping[str, Sequence[floa
 
 # --------------------------------------------------------------------------- report
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.3g}"
-    return str(v)
-
-
 def table(rows: Sequence[dict], cols: Sequence[str]) -> str:
     """A markdown table of ``rows`` with ``cols``."""
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rows]
-    return "\n".join(lines)
+    return markdown_table(list(cols), [[cell(r.get(c)) for c in cols] for r in rows])
 
 
 GRID_COLS = ("rho_scale", "k_ot", "k_qr", "held", "peak_d", "peak_o", "peak_t", "peak_u", "peak_q", "peak_r",
@@ -328,7 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         trajectory_figure(data, out / "trajectory.png", title="remus100-fins (nominal): trajectory")
     report += [f"Wall time of the study: {time.perf_counter() - t0:.0f} s with {args.workers} workers.", ""]
     (out / "fins.md").write_text("\n".join(report))
-    (out / "feasibility.json").write_text(json.dumps({"turns": turns.tolist(), "helices": feas}, indent=1))
+    write_json(out / "feasibility.json", {"turns": turns, "helices": feas}, indent=1)
     print("\n".join(report))
     print(f"written: {out}")
     return 0

@@ -6,7 +6,6 @@ See :mod:`cosim.verify`.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import platform
@@ -16,27 +15,18 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..analysis.records import cell, markdown_table as records_table, versions, write_json
 from .runs import GRID, ROUNDING_LEVEL, _CHANNELS, ReferenceData, RunOutcome, StudyConfig, _load, cosim_errors, \
     scenario_label
 from .study import StudyResult
 
 
+#: Cell formats of the table columns' kinds (:func:`cosim.analysis.records.cell`).
+_SPECS = {"e": ".3e", "f1": ".1f", "f2": ".2f", "f4": ".4f", "g": "g", "s": "s"}
+
+
 def _fmt(x: Any, kind: str) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if kind == "e":
-        return f"{x:.3e}"
-    if kind == "f2":
-        return f"{x:.2f}"
-    if kind == "f4":
-        return f"{x:.4f}"
-    if kind == "f1":
-        return f"{x:.1f}"
-    if kind == "g":
-        return f"{x:g}" if isinstance(x, (int, float)) else str(x)
-    return str(x)
+    return cell(x, _SPECS.get(kind, "s"))
 
 
 _TABLES = {
@@ -75,10 +65,7 @@ _TABLES = {
 def markdown_table(name: str, rows: Sequence[Mapping[str, Any]]) -> str:
     """A Markdown table of ``rows`` with the columns of table ``name``."""
     _, cols = _TABLES[name]
-    lines = ["| " + " | ".join(h for _, h, _ in cols) + " |", "|" + "---|" * len(cols)]
-    for r in rows:
-        lines.append("| " + " | ".join(_fmt(r.get(k), f).replace("|", "\\|") for k, _, f in cols) + " |")
-    return "\n".join(lines) + "\n"
+    return records_table([h for _, h, _ in cols], [[_fmt(r.get(k), f) for k, _, f in cols] for r in rows]) + "\n"
 
 
 def _write_csv(path: Path, name: str, rows: Sequence[Mapping[str, Any]]) -> Path:
@@ -91,20 +78,6 @@ def _write_csv(path: Path, name: str, rows: Sequence[Mapping[str, Any]]) -> Path
         for r in rows:
             w.writerow(["" if r.get(k) is None else r.get(k) for k in keys + extra])
     return path
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, (np.floating, np.integer)):
-        return _jsonable(x.item())
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 def write_tables(out: Path, res: StudyResult) -> list[Path]:
@@ -126,18 +99,10 @@ def write_tables(out: Path, res: StudyResult) -> list[Path]:
     files.append(out / "summary.md")
     summary = {"command": _command(res.config), "config": asdict(res.config), "horizon_s": res.horizon,
                "wall_time_s": res.wall_time, "cpus": os.cpu_count(), **{k: v for k, v in tables.items()},
-               "verdict": res.verdict, "references": res.references, "versions": _versions()}
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1), encoding="utf-8")
+               "verdict": res.verdict, "references": res.references, "versions": versions()}
+    write_json(out / "summary.json", summary, indent=1)
     files.append(out / "summary.json")
     return files
-
-
-def _versions() -> dict[str, str]:
-    try:
-        from ..analysis.metrics import versions
-        return versions()
-    except Exception:  # pragma: no cover - informational only
-        return {"python": platform.python_version()}
 
 
 def _command(cfg: StudyConfig) -> str:

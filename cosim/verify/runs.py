@@ -16,7 +16,8 @@ import numpy as np
 
 from .. import scenarios
 from ..analysis.exits import first_exit, is_strict_exit
-from ..analysis.roles import roles as _find_roles
+from ..analysis.metrics import own_funnel
+from ..analysis.roles import LOOP_ROLES, RoleError, roles as _find_roles
 
 log = logging.getLogger("cosim.verify")
 
@@ -48,8 +49,6 @@ ROUNDING_LEVEL = 1e-10
 #: Relative slack when checking that a time is an integer multiple of a step.
 _RTOL = 1e-9
 _CHANNELS = ("d", "o", "t", "u", "q", "r")
-_ROLES = {"AuvPlant": "plant", "PpcController": "controller", "OceanDisturbance": "disturbance",
-          "ReferenceTrajectory": "reference"}
 
 
 # --------------------------------------------------------------------------- configuration
@@ -173,7 +172,7 @@ def scenario_label(name: str) -> str:
 
 def _roles(system) -> dict[str, str]:
     """``{"plant": component name, "controller": ..., ...}`` (:func:`cosim.analysis.roles.roles`)."""
-    return _find_roles(system, required=tuple(_ROLES.values()))
+    return _find_roles(system, required=LOOP_ROLES)
 
 
 def _load(scenario: str, fmu_dir: str | None, overrides: Callable[[dict[str, str]], dict] | None = None):
@@ -302,6 +301,9 @@ class RunOutcome:
     data
         ``"trajectory"`` mode: time, pose, R, velocities, desired position,
         peaks and violations every :data:`RECORD_INTERVAL`; else None.
+    outcome
+        The study runner's :class:`cosim.studies.runner.Outcome` of the run
+        (``completed`` is :attr:`holds`; ``funnel_exit`` a funnel exit, strict or not).
     """
 
     spec: RunSpec
@@ -317,6 +319,7 @@ class RunOutcome:
     exit_xi: float | None = None
     error: str | None = None
     data: np.ndarray | None = None
+    outcome: Any = None
 
     @property
     def holds(self) -> bool:
@@ -372,7 +375,7 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
     :func:`cosim.master.run`) and any other failure are returned in the
     outcome.
     """
-    from ..engine.errors import CosimError
+    from ..engine.errors import CosimError, SystemDescriptionError
 
     n = spec.n_steps
     if spec.mode == "trajectory":
@@ -391,27 +394,33 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
                 "recording.variables": _record_patterns(roles, spec.mode),
                 "recording.interval": m * spec.step}
 
+    from ..studies.runner import Case, Outcome, execute as run_case
+
     t0 = time.perf_counter()
     try:
-        from ..engine.master import run
+        from ..build.paths import fmu_dir as default_fmu_dir
 
-        system, roles = _load(spec.scenario, fmu_dir, overrides)
-        try:
-            result = run(system)
-            exc = None
-        except CosimError as e:
-            result, exc = e.result, e
+        path = scenario_file(spec.scenario)
+        fdir = fmu_dir if fmu_dir is not None else default_fmu_dir()
+        _, roles = _load(spec.scenario, fdir)
     except Exception as e:  # a setup problem: report it with the run
-        return RunOutcome(spec, False, 0.0, time.perf_counter() - t0, 0, {}, error=f"{type(e).__name__}: {e}")
+        return RunOutcome(spec, False, 0.0, time.perf_counter() - t0, 0, {}, error=f"{type(e).__name__}: {e}",
+                          outcome=Outcome.INVALID if isinstance(e, (FileNotFoundError, RoleError, SystemDescriptionError))
+                          else Outcome.ERROR)
+    r = run_case(Case(spec.key, scenario=path, overrides=overrides(roles), fmu_dir=fdir),
+                 controller=roles["controller"])
+    if r.result is None and not isinstance(r.error, CosimError):  # refused, or a failure outside the FMUs
+        return RunOutcome(spec, False, 0.0, time.perf_counter() - t0, 0, {},
+                          error=f"{type(r.error).__name__}: {r.error}", outcome=r.outcome)
+    result, exc = r.result, r.error
     c = roles["controller"]
     data = result.data if result is not None else None
     out = RunOutcome(spec, exc is None, float(data["time"][-1]) if data is not None and len(data) else 0.0,
                      result.wall_time if result is not None else time.perf_counter() - t0,
-                     result.steps if result is not None else 0, {})
+                     result.steps if result is not None else 0, {}, outcome=r.outcome)
     if data is not None and len(data):
-        out.peak_xi = {ch: float(data[f"{c}.xi_peak.{ch}"][-1]) for ch in _CHANNELS}
+        out.peak_xi, out.violations = own_funnel(data, c)
         viol = data[f"{c}.funnel.violations"]
-        out.violations = int(viol[-1])
         bad = np.flatnonzero(viol > 0)
         if len(bad):
             out.exit_time = float(data["time"][bad[0]])
@@ -521,10 +530,6 @@ def reference_data(scenario: str, t_end: float, grid_dt: float | None = RECORD_I
     return ReferenceData(scenario, t_end, t, state[..., 0:3] if len(t) else empty, state, e_d, e_o, e_t,
                          dict(sol.peak_xi), nfev=sol.nfev, wall_time=time.perf_counter() - t0,
                          max_orthonormality_error=sol.max_orthonormality_error)
-
-
-def _worker_init() -> None:
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
 
 
 # --------------------------------------------------------------------------- comparisons

@@ -17,8 +17,9 @@ from typing import Any, Callable
 import numpy as np
 
 from ..studies.pool import Crash, Failure, Pool
+from ..studies.runner import worker_logging
 from .runs import (FINDINGS_HORIZON, FINDINGS_LIMITS, GRID, H_INT_MAX, RECORD_INTERVAL, ROUNDING_LEVEL, _CHANNELS,
-                   _RTOL, ReferenceData, RunOutcome, RunSpec, StepLimitSearch, StudyConfig, _load, _worker_init,
+                   _RTOL, ReferenceData, RunOutcome, RunSpec, StepLimitSearch, StudyConfig, _load,
                    compare_to_reference, execute, linear_step_limit, observed_order, pairwise_orders,
                    reference_data, reference_parameters, scenario_label)
 
@@ -37,7 +38,7 @@ class _Scheduler:
     def __init__(self, workers: int, progress: Callable[[str], None] | None):
         self.workers = workers
         self.progress = progress
-        self.pool = Pool(workers, initializer=_worker_init)
+        self.pool = Pool(workers, initializer=worker_logging)
         self.tasks: dict[int, tuple] = {}
         self.seq = itertools.count()
         self.done = 0
