@@ -69,7 +69,7 @@ def test_records_write_strict_json_and_uniform_cells(tmp_path):
     assert set(versions()) >= {"python", "fmpy", "pythonfmu", "numpy", "scipy", "auv-ppc-cosim"}
     assert [cell(None), cell(math.nan), cell(True), cell(np.bool_(False))] == ["-", "-", "yes", "no"]
     assert cell(1.23456, ".2f") == "1.23" and cell(0.000123456) == "0.000123" and cell("a|b") == "a\\|b"
-    assert cell(12, "s") == "12"
+    assert cell(12, "s") == "12" and cell(123456) == "123456" and cell(np.int64(7), ".2f") == "7.00"
     assert markdown_table(["x", "y"], [["1", "2"]]) == "| x | y |\n|---|---|\n| 1 | 2 |"
 
 

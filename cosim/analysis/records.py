@@ -67,14 +67,17 @@ def write_json(path: str | Path, obj: Any, indent: int = 2) -> None:
 def cell(value: Any, spec: str = ".3g") -> str:
     """One Markdown table cell.
 
-    None and NaN are ``-``, Booleans ``yes``/``no``, numbers formatted with
-    the format ``spec`` (``"s"``: as text), anything else as text; a ``|``
-    inside is escaped so that it cannot split the cell.
+    None and NaN are ``-``, Booleans ``yes``/``no``, integers under a ``g``
+    spec whole, other numbers formatted with the format ``spec`` (``"s"``:
+    as text), anything else as text; a ``|`` inside is escaped so that it
+    cannot split the cell.
     """
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
     if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)) and spec.endswith("g"):  # a count or an index: whole
+        return str(value)
     if spec != "s" and isinstance(value, (int, float, np.integer, np.floating)):
         return format(value, spec)
     return str(value).replace("|", "\\|")

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..engine.io import write_text
 from ..analysis.exits import CHANNELS
-from ..analysis.records import write_json
+from ..analysis.records import cell, write_json
 from ..analysis.plots import save
 from .spec import EARLY_EXIT_S, OUTCOMES, CampaignSpec, Parameter
 from .targets import base_system
@@ -176,11 +176,7 @@ def _summarize(spec: CampaignSpec, rows: list[dict[str, Any]], wall: float, pcol
 
 
 def _g(x: Any, fmt: str = ".3g") -> str:
-    if x is None or x == "":
-        return "-"
-    if isinstance(x, float):
-        return format(x, fmt)
-    return str(x)
+    return "-" if isinstance(x, str) and x == "" else cell(x, fmt)
 
 
 def _pct(x: Any) -> str:
