@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 from auvppc.vehicle import DAMPING_NAMES, MASS_NAMES, TORPEDO_215
 
 from ..analysis.records import cell as _f
-from ..studies.runner import Case, Outcome, execute, one_line
+from ..studies.runner import Case, Outcome, execute, one_line, refused
 from ..studies.runner import run_cases as run_cases_on_pool
 from .swap import CONTROLLERS
 
@@ -131,7 +131,7 @@ def _worker(case: Case) -> dict[str, Any]:
     try:
         r = _row_of(case)
     except Exception as exc:  # a row, never a lost study
-        r = {"completed": False, "outcome": Outcome.ERROR.value, "failure": f"{type(exc).__name__}: {exc}"[:300],
+        r = {"completed": False, "outcome": refused(exc).value, "failure": f"{type(exc).__name__}: {exc}"[:300],
              "wall_s": time.perf_counter() - t0}
     return {"plant": case.extra["plant"], "controller": case.extra["controller"], **r}
 

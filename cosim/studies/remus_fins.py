@@ -35,7 +35,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..analysis.records import cell, markdown_table, write_json
-from .runner import Case, Outcome, execute, one_line
+from .runner import Case, Outcome, execute, one_line, refused
 from .runner import run_cases as run_cases_on_pool
 
 SCENARIO = "remus100-fins"
@@ -201,7 +201,7 @@ def _worker(case: Case) -> dict:
     try:
         r, _ = run_case(case.overrides, case.fmu_dir)
     except Exception as exc:  # a row, never a lost grid
-        r = {"error": f"{type(exc).__name__}: {exc}", "held": False, "outcome": Outcome.ERROR.value}
+        r = {"error": f"{type(exc).__name__}: {exc}", "held": False, "outcome": refused(exc).value}
     return {**case.extra, **r}
 
 

@@ -26,8 +26,8 @@ from ..analysis.roles import Roles, loop_roles
 from .outcome import CAMPAIGN_WORDS, Outcome
 from .pool import Crash, Failure, Pool
 
-__all__ = ["Outcome", "CAMPAIGN_WORDS", "Case", "Run", "classify", "execute", "run_cases", "worker_logging",
-           "one_line"]
+__all__ = ["Outcome", "CAMPAIGN_WORDS", "Case", "Run", "classify", "execute", "run_cases", "refused",
+           "worker_logging", "one_line"]
 
 
 @dataclass(frozen=True)
@@ -164,6 +164,14 @@ def classify(error: BaseException | None, steps: int, data: np.ndarray, controll
             return Outcome.FUNNEL_EXIT
         return Outcome.FMU_FAILURE
     return Outcome.ERROR
+
+
+def refused(exc: BaseException) -> Outcome:
+    """The outcome of a case whose loading raised ``exc``: ``invalid`` for a refused
+    system description, ``error`` for anything else."""
+    from ..engine.errors import SystemDescriptionError
+
+    return Outcome.INVALID if isinstance(exc, SystemDescriptionError) else Outcome.ERROR
 
 
 def execute(case: Case, prepare: Callable[[Any], Any] | None = None, controller: str | None = None) -> Run:
