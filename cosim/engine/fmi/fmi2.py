@@ -25,7 +25,7 @@ __all__ = ["Library2", "Instance2", "RAW_NAMES"]
 RAW_NAMES = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2SetInteger",
              "fmi2GetBoolean", "fmi2SetBoolean")
 #: fmi2StatusKind fmi2Terminated
-_TERMINATED = 2
+_TERMINATED = 3   # fmi2DoStepStatus 0, fmi2PendingStatus 1, fmi2LastSuccessfulTime 2, fmi2Terminated 3
 _CTYPES = {"Real": c_double, "Integer": c_int, "Boolean": c_int}
 
 
