@@ -179,9 +179,14 @@ def _worker(task: dict[str, Any]) -> dict[str, Any]:
             error = None
         except CosimError as exc:
             result, error = exc.result, exc
-        data = result.data if result is not None else np.zeros(0, dtype=[("time", float)])
-        if task.get("full"):
-            data = data[::m]
+        if result is None:
+            data = np.zeros(0, dtype=[("time", float)])
+        elif task.get("full"):  # the campaign's rows, and its row after the last step
+            data = result.data[::m]
+            if (len(result.data) - 1) % m:
+                data = np.concatenate([data, result.data[-1:]])
+        else:
+            data = result.with_final()
         row.update(_metrics(data, ctrl, plant, system.step, task["steady_from"], cp, error))
         row["steps"] = int(result.steps) if result is not None else 0
         row["setup_s"] = (result.timings or {}).get("setup") if result is not None else None
@@ -572,7 +577,7 @@ def replay(spec: CampaignSpec, out_dir: str | Path, run: int, fmu_dir: str | Pat
     rdir.mkdir(parents=True, exist_ok=True)
     files = []
     if result is not None:
-        from ..cli import write_outputs
+        from ..outputs import write_outputs
 
         sysr, _ = _prepare(task)
         result.write_csv(rdir / "results.csv")

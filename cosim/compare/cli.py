@@ -1,4 +1,4 @@
-"""``python -m cosim compare``: the arguments and the command (wired by :mod:`cosim.cli`).
+"""``python -m cosim compare``: the arguments and the command (wired by :mod:`cosim.cli.compare`).
 
     python -m cosim compare SCENARIO [--controllers ppc,los-pid] [--stop-time T]
                             [--set comp.param=value ...] [--out DIR]
@@ -48,8 +48,9 @@ def main(args: argparse.Namespace) -> int:
     """Run the comparison; 0 if every controller's run completed, 1 otherwise (the files are written)."""
     from ..analysis import write_json
     from ..build import ensure_built
-    from ..cli import UsageError, load, scenario_path
+    from ..usage import UsageError, load_args, parse_sets, path_name, scenario_path
     from ..engine.io import DirectoryLock, check_writable, write_text
+    from ..engine.master import EXIT_STATUS, Halt, stop_on_signals
     from ..paths import home
     from .runner import COMPARISON_FILES, compare
 
@@ -60,19 +61,19 @@ def main(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be at least 1")
     perturbed = args.plants == "perturbed"
-    name = scenario_path(args.scenario).stem
+    name = path_name("scenario", scenario_path(args.scenario).stem)
     out = Path(args.out) if args.out else home() / "comparisons" / (f"{name}-plants" if perturbed else name)
     files = ("plants.json", "plants.md") if perturbed else COMPARISON_FILES
     check_writable(out, files)
-    with DirectoryLock(out, f"cosim compare {name}"):
+    halt = Halt()
+    with DirectoryLock(out, f"cosim compare {name}"), stop_on_signals(halt):
         ensure_built()
         if perturbed:
-            from ..cli import _parse_sets
             from .plants import markdown, study
 
             try:
                 rec = study(scenario_path(args.scenario), controllers, stop_time=args.stop_time,
-                            workers=args.workers, overrides=_parse_sets(args.set))
+                            workers=args.workers, overrides=parse_sets(args.set))
             except ValueError as exc:
                 raise UsageError(str(exc)) from None
             write_json(out / "plants.json", rec)
@@ -83,11 +84,17 @@ def main(args: argparse.Namespace) -> int:
                       f"completed {sum(1 for r in rs if r.get('completed'))}")
             print(f"  written: {out}/plants.json, plants.md ({rec['wall_time_s']:.0f} s)")
             return 0
-        system = load(args)
+        system = load_args(args)
         try:
-            rec = compare(system, controllers, out)
+            rec = compare(system, controllers, out, halt=halt)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+    if rec.get("interrupted"):
+        i = rec["interrupted"]
+        print(f"cosim compare: interrupted by {i['reason']}" + (f" during {i['controller']}" if i["controller"] else "")
+              + (f"; not run: {', '.join(i['not_run'])}" if i["not_run"] else "")
+              + f"; what ran is in {out} (comparison.json marks it interrupted)", file=sys.stderr)
+        return EXIT_STATUS.get(i["reason"], 1)
     ok = True
     for k, c in rec["controllers"].items():
         m = c["metrics"]

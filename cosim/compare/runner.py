@@ -51,6 +51,7 @@ class ControllerRun:
     wall_time: float
     steps: int
     out_dir: Path | None
+    interrupted: str | None = None
 
 
 def ppc_params(system: System) -> tuple[PpcParams, str]:
@@ -87,11 +88,13 @@ def _steady_note(params: PpcParams, stop_time: float) -> str:
             f"t = {0.8 * stop_time:g} s")
 
 
-def run_controller(system: System, key: str, out_dir: Path | None = None) -> ControllerRun:
+def run_controller(system: System, key: str, out_dir: Path | None = None, halt=None) -> ControllerRun:
     """Run ``system`` with controller ``key`` (of :data:`.swap.CONTROLLERS`) in the controller's place.
 
     Writes ``results.csv`` and ``system.toml`` to ``out_dir`` if given.  An
     FMU failure is caught: the run keeps its partial recording and the failure.
+    A ``halt`` requested during the run (a signal) stops it at the next step:
+    ``interrupted`` holds the reason, never a failure.
     """
     from ..engine.errors import CosimError
     from ..engine.master import run
@@ -101,7 +104,7 @@ def run_controller(system: System, key: str, out_dir: Path | None = None) -> Con
     t0 = time.perf_counter()
     failure = None
     try:
-        res = run(sys_k, out_dir=out_dir)
+        res = run(sys_k, out_dir=out_dir, halt=halt)
     except CosimError as exc:
         failure = {"component": exc.component, "call": exc.call, "time": exc.time,
                    "message": str(exc).splitlines()[0][:500]}
@@ -110,7 +113,8 @@ def run_controller(system: System, key: str, out_dir: Path | None = None) -> Con
     if res is None:
         data = np.zeros(0, dtype=[("time", np.float64)])
         return ControllerRun(key, CONTROLLERS[key], sys_k, roles, data, failure, wall, 0, out_dir)
-    return ControllerRun(key, CONTROLLERS[key], sys_k, roles, res.data, failure, wall, res.steps, out_dir)
+    return ControllerRun(key, CONTROLLERS[key], sys_k, roles, res.with_final(), failure, wall, res.steps, out_dir,
+                         res.interrupted)
 
 
 def comparison_record(system: System, runs: Sequence[ControllerRun], params: PpcParams, source: str,
@@ -131,7 +135,8 @@ def comparison_record(system: System, runs: Sequence[ControllerRun], params: Ppc
     }
     for r in runs:
         entry: dict[str, Any] = {
-            "model": r.model, "completed": r.failure is None, "failure": r.failure,
+            "model": r.model, "completed": r.failure is None and r.interrupted is None, "failure": r.failure,
+            "interrupted": r.interrupted,
             "run_dir": (str(r.out_dir.relative_to(out)) if out is not None and r.out_dir is not None
                         else (str(r.out_dir) if r.out_dir else None)),
             "roles": {"controller": r.roles.controller, "plant": r.roles.plant,
@@ -170,6 +175,10 @@ def markdown(rec: Mapping[str, Any]) -> str:
              "| e_d RMS / peak [m] | \\|e_o\\| RMS / peak | \\|e_t\\| RMS / peak | IAE e_d [m s] "
              "| settling d, o, t [s] |",
              "|---|---|---|---|---|---|---|---|---|"]
+    if rec.get("interrupted"):
+        i = rec["interrupted"]
+        lines[3:3] = [f"**Interrupted by {i['reason']}**" + (f" during {i['controller']}" if i["controller"] else "")
+                      + (f"; not run: {', '.join(i['not_run'])}" if i["not_run"] else "") + ".", ""]
     for key, c in rec["controllers"].items():
         m = c["metrics"]
         if not m.get("samples"):
@@ -177,7 +186,8 @@ def markdown(rec: Mapping[str, Any]) -> str:
             continue
         fu, er, st = m["funnel"], m["errors"], m["settling_time"]
         own = f"; own count {c['own_funnel_violations']}" if "own_funnel_violations" in c else ""
-        done = "yes" if c["completed"] else f"no (t = {_f(c['failure']['time'])} s)"
+        done = ("yes" if c["completed"] else f"no: interrupted by {c['interrupted']}" if c.get("interrupted")
+                else f"no (t = {_f(c['failure']['time'])} s)")
         lines.append(
             f"| {key} | {done} | {_f(fu['held'])} ({', '.join(str(fu['exits'][ch]) for ch in ORIENTATION_CHANNELS)}; "
             f"{fu['exits_below_rho_low']}{own}) | {', '.join(_f(fu['peak_abs_xi'][ch]) for ch in ORIENTATION_CHANNELS)} "
@@ -232,7 +242,7 @@ def _figures(runs: Sequence[ControllerRun], params: PpcParams, steady_from: floa
 
 
 def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
-            out: Path | None = None) -> dict[str, Any]:
+            out: Path | None = None, halt=None) -> dict[str, Any]:
     """Run ``system`` with each of ``controllers`` in its controller's place; return the comparison.
 
     Parameters
@@ -244,6 +254,10 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
     out : Path, optional
         If given: ``<out>/<key>/results.csv`` and ``system.toml`` per
         controller, and :data:`COMPARISON_FILES` in ``out``, each written atomically.
+    halt : cosim.engine.master.Halt, optional
+        Once requested (a signal), the running controller stops at its next
+        step, the others are not run, and the record says ``interrupted``
+        (reason, controller, the controllers not run); what ran is kept.
 
     Returns
     -------
@@ -255,8 +269,16 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
         raise ValueError(f"unknown controllers {unknown}; choose from {', '.join(CONTROLLERS)}")
     params, source = ppc_params(system)
     steady_from = steady_window(params, system.stop_time)
-    runs = [run_controller(system, k, None if out is None else Path(out) / k) for k in controllers]
+    runs = []
+    for k in controllers:
+        if halt is not None and halt.reason:
+            break
+        runs.append(run_controller(system, k, None if out is None else Path(out) / k, halt))
     rec = comparison_record(system, runs, params, source, steady_from, out=None if out is None else Path(out))
+    if halt is not None and halt.reason:
+        stopped = next((r.key for r in runs if r.interrupted), None)
+        rec["interrupted"] = {"reason": halt.reason, "controller": stopped,
+                              "not_run": [k for k in controllers if k not in {r.key for r in runs}]}
     if out is not None:
         from ..analysis import write_json
         from ..engine.io import write_text

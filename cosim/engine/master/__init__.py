@@ -76,6 +76,8 @@ from ctypes import c_double, c_int, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Union
 
+import numpy as np
+
 from ..errors import CosimError, SystemDescriptionError
 from ..io import DirectoryLock, check_writable, write_text
 from ..system import Resolution, System, dump_system, resolve
@@ -114,6 +116,7 @@ class Master:
         self.rows_done = 0
         self.steps_done = 0
         self.interrupted: str | None = None
+        self.final: np.ndarray | None = None
         self.callbacks: dict[bool, Any] = {}
         self.loop_code = None
 
@@ -245,6 +248,29 @@ class Master:
         if progress is not None:
             progress(self.t0 + n * self.h, time.perf_counter() - wall0)
 
+    def read_final(self) -> None:
+        """The recorded outputs after the last completed step, if that step is past the
+        last recorded row (a stop time or a halt between two recording points): the
+        verdicts read them, never the last recorded row alone."""
+        plan = self.plan
+        k = self.steps_done
+        if k <= 0 or (self.rows_done - 1) * plan.m == k:
+            return
+        t = self.t0 + k * self.h
+        for u in self.units:
+            self._get_rec(u, t, inputs=False)
+            self._get_rec(u, t, inputs=True)
+        rec = plan.recording
+        row = np.zeros(1, dtype=rec.dtype)
+        raw = row.view(np.uint8).reshape(1, rec.dtype.itemsize)
+        for sl, src in rec.row_copies:
+            raw[0, sl] = src
+        for sl, src in rec.bool_copies:
+            for name, v in zip(rec.bool_cols[sl], src):
+                row[name] = v != 0
+        row["time"] = t
+        self.final = row
+
     def _stop(self, fail) -> None:
         k, i, call, st, rows = fail
         self.rows_done = rows
@@ -294,7 +320,7 @@ class Master:
         data = p.recording.rows(self.rows_done, p.t0, p.h, p.m)
         messages = {u.name: self.sink.of(u.name) for u in self.units}
         return Result(self.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
-                      interrupted=self.interrupted)
+                      interrupted=self.interrupted, final=self.final)
 
 
 def _resolved(system: System) -> Resolution:
@@ -322,9 +348,40 @@ def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:
     write_text(out / "system.toml", dump_system(result.system))
 
 
+def _write_failure(error: BaseException | None) -> bool:
+    """True if ``error`` is the disk refusing a file (then nothing more is written)."""
+    import errno
+
+    return isinstance(error, OSError) and error.errno in (errno.EFBIG, errno.ENOSPC, errno.EROFS, errno.EDQUOT)
+
+
+def _check_run_arguments(system, out_dir, progress, halt, max_steps, max_record_bytes, finished) -> None:
+    """TypeError or ValueError naming the argument of :func:`run` that cannot work."""
+    if not isinstance(system, System):
+        hint = " (load it first: cosim.engine.load_system(path) or cosim.scenarios.load(name))" \
+            if isinstance(system, (str, Path)) else ""
+        raise TypeError(f"run(system): expected a cosim.engine.system.System, got {type(system).__name__}{hint}")
+    if out_dir is not None and not isinstance(out_dir, (str, Path)):
+        raise TypeError(f"run(out_dir=): expected a path, got {type(out_dir).__name__}")
+    for name, fn in (("progress", progress), ("finished", finished)):
+        if fn is not None and not callable(fn):
+            raise TypeError(f"run({name}=): expected a callable or None, got {type(fn).__name__} {fn!r}")
+    if halt is not None and not isinstance(halt, Halt):
+        raise TypeError(f"run(halt=): expected a cosim.engine.master.Halt or None, got {type(halt).__name__} "
+                        f"{halt!r}")
+    for name, v in (("max_steps", max_steps), ("max_record_bytes", max_record_bytes)):
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise TypeError(f"run({name}=): expected an int or None, got {type(v).__name__} {v!r}")
+        if v < 1:
+            raise ValueError(f"run({name}={v}): must be at least 1")
+
+
 def run(system: System, out_dir: Union[str, Path, None] = None,
         progress: Callable[[float, float], None] | None = None, *, halt: Halt | None = None,
-        max_steps: int | None = None, max_record_bytes: int | None = None) -> Result:
+        max_steps: int | None = None, max_record_bytes: int | None = None,
+        finished: Callable[[Result], None] | None = None) -> Result:
     """Run a co-simulation.
 
     Parameters
@@ -344,6 +401,10 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         called, the run stops there (``Result.interrupted``).
     max_steps, max_record_bytes
         Bounds (module docstring); None: the environment or the defaults.
+    finished
+        Called with the result of a run that reached its stop time or was
+        halted, before the instances are terminated and freed (to write what
+        the caller derives from it); an exception it raises is the run's.
 
     Returns
     -------
@@ -358,6 +419,7 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
     CosimError
         If an FMU fails; ``.result`` holds the partial result.
     """
+    _check_run_arguments(system, out_dir, progress, halt, max_steps, max_record_bytes, finished)
     wall0 = time.perf_counter()
     res = _resolved(system)
     plan = Plan(res, max_steps=max_steps, max_record_bytes=max_record_bytes)
@@ -372,6 +434,7 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
             for w in plan.warnings:
                 log.info("%s", w)
             error: BaseException | None = None
+            written = False
             try:
                 master.load()
                 master.build_loop()
@@ -380,6 +443,15 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
                 timings["setup"] = t1 - wall0
                 master.loop(progress, wall0)
                 timings["loop"] = time.perf_counter() - t1
+                master.read_final()
+                # a finished (or halted) run is written before teardown: an FMU that
+                # dies in fmi2Terminate or fmi2FreeInstance then costs no file
+                result = master.result(time.perf_counter() - wall0, dict(timings))
+                if out_dir is not None:
+                    write_outputs(result, out_dir)
+                if finished is not None:
+                    finished(result)
+                written = True
             except BaseException as exc:
                 error = exc
             t2 = time.perf_counter()
@@ -388,7 +460,7 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
             timings.setdefault("setup", t2 - wall0)
             wall = time.perf_counter() - wall0
             result = master.result(wall, timings)
-        if out_dir is not None:
+        if out_dir is not None and not written and not _write_failure(error):
             write_outputs(result, out_dir)
     finally:
         if lock is not None:

@@ -142,6 +142,9 @@ class Result:
         None for a run that went to its stop time or failed; else the reason
         it was stopped early on request (e.g. ``"SIGTERM"``), with
         ``steps`` the macro-steps done.
+    final
+        One row, the recorded outputs after the last completed step, when that
+        step falls between two recorded rows (else None); see :meth:`with_final`.
     """
 
     system: Any = field(repr=False)
@@ -153,6 +156,15 @@ class Result:
     timings: dict[str, float] = field(default_factory=dict)
     order: list[str] = field(default_factory=list)
     interrupted: str | None = None
+    final: np.ndarray | None = field(default=None, repr=False)
+
+    def with_final(self) -> np.ndarray:
+        """``data`` and, if the last completed step is past the last recorded row, one
+        more row: the recorded outputs read after that step (``final``).  Verdicts,
+        peaks and first exits read this, so they do not depend on the recording interval."""
+        if self.final is None or (len(self.data) and float(self.data["time"][-1]) >= float(self.final["time"][0])):
+            return self.data
+        return np.concatenate([self.data, self.final.astype(self.data.dtype)])
 
     @property
     def real_time_factor(self) -> float:

@@ -1,0 +1,85 @@
+"""The files of one run beside its ``results.csv``: ``summary.json`` and the figures,
+written by ``run`` and by campaign replays (each atomically, all from the same run)."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RUN_FILES", "FIGURES", "failure_record", "write_outputs"]
+
+#: Figures a run may write (only those its recording supports).
+FIGURES = ("trajectory.png", "errors.png", "actuators.png")
+#: Files ``run`` writes into its output directory.
+RUN_FILES = ("results.csv", "system.toml", "summary.json") + FIGURES
+
+
+def failure_record(exc: Any) -> dict:
+    """The ``failure`` entry of ``summary.json`` for a :class:`~cosim.engine.errors.CosimError`."""
+    from .engine.errors import status_name
+
+    msgs = [str(m) for m in exc.messages[-10:]]
+    return {"component": exc.component, "call": exc.call, "time": exc.time,
+            "status": status_name(exc.status), "detail": exc.detail or None, "messages": msgs,
+            "message": str(exc)}
+
+
+def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = None) -> dict:
+    """summary.json and the figures for a (possibly partial, possibly empty) result; the summary.
+
+    The verdicts come from the controller's outputs read after the last step
+    (``result.final``), not from the last recorded row.  A figure this run does
+    not draw is removed, so that no figure of an earlier run in ``out`` stands
+    beside this run's summary.
+    """
+    from auvppc.control import PpcParams
+
+    from .analysis import settling_time, summarize, write_json
+    from .engine.io import atomic_path
+    from .plots import errors_figure, trajectory_figure
+    from .roles import controller_params, roles
+
+    out = Path(out)
+    cname, cp = controller_params(system)
+    extra = {"scenario": system.name, "algorithm": system.algorithm, "step": system.step,
+             "stop_time": system.stop_time, "time_reached": result.time_reached,
+             "completed": failure is None and result.interrupted is None}
+    if failure:
+        extra["failure"] = failure
+    if result.interrupted:
+        extra["interrupted"] = {"reason": result.interrupted, "time_reached": result.time_reached,
+                                "macro_steps": result.steps}
+    final = result.with_final() if hasattr(result, "with_final") else result.data
+    summary = summarize(final, cp, controller=cname, wall_time=result.wall_time, steps=result.steps, extra=extra)
+    drawn: set[str] = set()
+    # stale figures go before the new summary lands, so no reader pairs them
+    for name in FIGURES:
+        with contextlib.suppress(FileNotFoundError):
+            (out / name).unlink()
+    write_json(out / "summary.json", summary)
+    if len(result.data) > 1:
+        names = result.data.dtype.names
+        found = roles(system)
+        plant, ref, dist = (found.get(r, r) for r in ("plant", "reference", "disturbance"))
+        if f"{plant}.pose.x" in names and f"{ref}.ref.x" in names:
+            with atomic_path(out / "trajectory.png") as tmp:
+                trajectory_figure(result.data, tmp, title=f"{system.name}: trajectory",
+                                  plant=plant, reference=ref, disturbance=dist)
+            drawn.add("trajectory.png")
+        if f"{cname}.err.e_d" in names:
+            P = PpcParams(**{k: v for k, v in cp.items() if k != "strict"})
+            with atomic_path(out / "errors.png") as tmp:
+                errors_figure(result.data, tmp, cp, steady_from=settling_time(P),
+                              controller=cname, title=f"{system.name}: tracking errors and funnels")
+            drawn.add("errors.png")
+        alloc = system.component(found["allocator"]) if "allocator" in found else None
+        if alloc is not None and f"{alloc.name}.cmd.n" in names:  # actuator loop: commands vs limits
+            from .plots import actuator_figure
+            with atomic_path(out / "actuators.png") as tmp:
+                actuator_figure(result.data, tmp, limits=alloc.parameters, controller=cname,
+                                allocator=alloc.name, plant=plant,
+                                title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
+            drawn.add("actuators.png")
+    summary["figures"] = sorted(drawn)
+    return summary

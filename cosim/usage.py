@@ -1,0 +1,107 @@
+"""What every command shares below the CLI: the user-error type, the ``--set`` parser,
+scenario lookup and the system a command's arguments describe (so that packages
+such as :mod:`cosim.compare` need not import :mod:`cosim.cli`)."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+from . import scenarios
+
+__all__ = ["UsageError", "parse_sets", "scenario_path", "load_args", "path_name", "Interrupted", "raise_on_signals"]
+
+
+class UsageError(ValueError):
+    """A mistake on the command line (exit status 2, one line, no traceback)."""
+
+
+def parse_sets(items: Iterable[str] | None) -> dict[str, str]:
+    """``["a.b=1", ...]`` (repeated ``--set``) -> ``{"a.b": "1"}``; UsageError for an item without ``=``."""
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise UsageError(f"--set {item!r} must look like component.parameter=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def scenario_path(name: str) -> Path:
+    """A built-in scenario name (``paper``) or a path to a TOML file."""
+    try:
+        return scenarios.scenario_path(name)
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def path_name(what: str, name: Any) -> str:
+    """``name`` if it can be one path component (:func:`cosim.engine.names.name_problem`), else UsageError."""
+    from .engine.names import name_problem
+
+    problem = name_problem(name)
+    if problem:
+        raise UsageError(f"{what} {name!r}: {problem}")
+    return name
+
+
+def load_args(args: Any):
+    """The system that ``args`` (``scenario``, ``set``, ``stop_time``, ``step``, ``algorithm``) describe."""
+    from .engine.system import apply_overrides
+
+    system = scenarios.load(scenario_path(args.scenario))
+    over: dict[str, Any] = parse_sets(getattr(args, "set", None))
+    if getattr(args, "stop_time", None) is not None:
+        over["system.stop_time"] = args.stop_time
+    if getattr(args, "step", None) is not None:
+        over["system.step"] = args.step
+    if getattr(args, "algorithm", None):
+        over["system.algorithm"] = args.algorithm
+    if over:
+        system = apply_overrides(system, over)
+    return system
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM while a command ran; what was finished is kept (exit 128 + signal)."""
+
+    def __init__(self, signum: int):
+        import signal
+
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+        self.signum = int(signum)
+
+    @property
+    def reason(self) -> str:
+        """The signal's name (``"SIGTERM"``)."""
+        import signal
+
+        return signal.Signals(self.signum).name
+
+    @property
+    def status(self) -> int:
+        """The exit status: 130 for SIGINT, 143 for SIGTERM."""
+        return 128 + self.signum
+
+
+@contextlib.contextmanager
+def raise_on_signals() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM raise :class:`Interrupted` in the main thread
+    (a plain SIGTERM would end the process without its ``finally`` clauses)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, _raise) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
