@@ -15,11 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-import tomllib
 
 import numpy as np
 
 from .. import scenarios
+from ..engine.names import NAME_RULE, name_problem
+from ..engine.tomlio import TomlError, parse_toml, read_toml
 from ..exits import CHANNELS  # noqa: F401  (re-exported)
 
 
@@ -294,9 +295,9 @@ def parse_spec(doc: str | Mapping[str, Any], source: str = "<spec>", base_dir: P
     where = source
     if isinstance(doc, str):
         try:
-            doc = tomllib.loads(doc)
-        except tomllib.TOMLDecodeError as exc:
-            raise CampaignSpecError([f"{where}: TOML syntax error: {exc}"]) from None
+            doc = parse_toml(doc, where)
+        except TomlError as exc:
+            raise CampaignSpecError([str(exc)]) from None
     problems: list[str] = []
     for k in doc:
         if k not in _TOP_KEYS:
@@ -319,8 +320,9 @@ def parse_spec(doc: str | Mapping[str, Any], source: str = "<spec>", base_dir: P
         return v
 
     name = get("name", (str,), Path(source).stem if source != "<spec>" else "campaign", "a string")
-    if not re.match(r"^[A-Za-z0-9_.\-]+$", name):
-        problems.append(f"{where}: [campaign] name = {name!r} must be a plain name (letters, digits, . _ -)")
+    if not re.match(r"^[A-Za-z0-9_.\-]+$", name) or name_problem(name):
+        problems.append(f"{where}: [campaign] name = {name!r} must be a plain name (letters, digits, . _ -): "
+                        f"{name_problem(name) or NAME_RULE}")
     scenario = get("scenario", (str,), None, "a scenario name or path")
     if scenario is None and "scenario" not in c:
         problems.append(f"{where}: [campaign] missing key 'scenario' (a built-in name like \"paper\" or a path)")
@@ -549,10 +551,11 @@ def load_spec(spec: str | Path) -> CampaignSpec:
     if text_name in BUILTIN_SPECS:
         return parse_spec(BUILTIN_SPECS[text_name], source=f"built-in campaign {text_name!r}")
     path = Path(spec)
+    if not path.exists():
+        raise CampaignSpecError([f"{path}: cannot read the campaign spec (no such file); built-in "
+                                 f"campaigns: {', '.join(BUILTIN_SPECS)}{_suggest(text_name, BUILTIN_SPECS)}"])
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CampaignSpecError([f"{path}: cannot read the campaign spec ({exc.strerror or exc}); built-in "
-                                 f"campaigns: {', '.join(BUILTIN_SPECS)}{_suggest(text_name, BUILTIN_SPECS)}"]) \
-            from None
-    return parse_spec(text, source=str(path), base_dir=path.resolve().parent)
+        doc = read_toml(path, "campaign spec")
+    except TomlError as exc:
+        raise CampaignSpecError([str(exc)]) from None
+    return parse_spec(doc, source=str(path), base_dir=path.resolve().parent)

@@ -50,11 +50,12 @@ def load(name, overrides=None, *, fmu_dir=None):
 
     path = scenario_path(name)
     if fmu_dir is None:
-        import tomllib
+        from ..engine.tomlio import TomlError, read_toml
 
         try:
-            own = "fmu_dir" in tomllib.loads(path.read_text(encoding="utf-8")).get("system", {})
-        except (OSError, ValueError):  # load_system reports it, with its location
+            sys_t = read_toml(path).get("system", {})
+            own = isinstance(sys_t, dict) and "fmu_dir" in sys_t
+        except TomlError:  # load_system reports it, with its location
             own = False
         fmu_dir = None if own else default_fmu_dir()
     return load_system(path, overrides, fmu_dir=fmu_dir)

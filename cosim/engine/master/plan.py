@@ -41,6 +41,11 @@ MAX_STEPS = 100_000_000
 MAX_RECORD_BYTES = 2 * 1024 ** 3
 
 
+def _count(n: int) -> str:
+    """``n`` for a message: digits with separators, or ``2e+299`` when digits would fill the screen."""
+    return f"{n:,}" if n < 10 ** 15 else f"{float(n):.3g}"
+
+
 def limits(max_steps: int | None = None, max_record_bytes: int | None = None) -> tuple[int, int]:
     """The effective bounds: the arguments, else the environment, else the defaults."""
     def pick(arg, env, default):
@@ -218,7 +223,7 @@ class Plan:
         if self.n > steps_limit:
             raise SystemDescriptionError([
                 f"{s.location}: [system] stop_time - start_time = {s.stop_time - s.start_time:g} s at step "
-                f"{s.step:g} s is {self.n:,} macro-steps, more than the limit of {steps_limit:,}; use a larger "
+                f"{s.step:g} s is {_count(self.n)} macro-steps, more than the limit of {steps_limit:,}; use a larger "
                 f"step or a shorter stop_time, or raise the limit (COSIM_MAX_STEPS or max_steps=)"])
         self.units = [Unit(i, c.name, res.fmus[c.name], res.descriptions[c.name])
                       for i, c in enumerate(s.components)]

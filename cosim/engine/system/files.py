@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import Any, Mapping, Union
 
 from ..errors import SystemDescriptionError
+from ..names import name_problem
+from ..tomlio import TomlError, read_toml
 from .model import Component, Connection, System, is_bare_fmu_name
 from .model import _NAME_RE, _is_number, _suggest, _toml_key, _toml_value, _tomlable
 from .resolve import check_structure
@@ -63,13 +65,9 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     path = Path(path)
     where = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SystemDescriptionError([f"{where}: cannot read the file: {exc.strerror or exc}"]) from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SystemDescriptionError([f"{where}: TOML syntax error: {exc}"]) from None
+        doc = read_toml(path, "system description")
+    except TomlError as exc:
+        raise SystemDescriptionError([str(exc)]) from None
 
     problems: list[str] = []
     base = path.parent
@@ -240,7 +238,7 @@ def parse_scalar(text: str) -> Any:
     a string (``"jacobi"``)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         return text
 
 
@@ -268,6 +266,11 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
     SystemDescriptionError
         For keys that name no system field and no component.
     """
+    if not isinstance(system, System):
+        raise TypeError(f"apply_overrides(system): expected a System, got {type(system).__name__}")
+    if not isinstance(overrides, Mapping):
+        raise TypeError(f"apply_overrides(overrides): expected a mapping of 'component.parameter' -> value, "
+                        f"got {type(overrides).__name__} {overrides!r}")
     problems: list[str] = []
     fields: dict[str, Any] = {}
     params: dict[str, dict[str, Any]] = {}
@@ -308,6 +311,8 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
     for k in ("name", "algorithm"):
         if k in fields and not isinstance(fields[k], str):
             problems.append(f"override 'system.{k}': {fields[k]!r} must be a string")
+    if "name" in fields and isinstance(fields["name"], str) and name_problem(fields["name"]):
+        problems.append(f"override 'system.name': {fields['name']!r} {name_problem(fields['name'])}")
     if problems:
         raise SystemDescriptionError(problems)
     for k in ("step", "stop_time", "start_time", "output_interval"):

@@ -14,6 +14,7 @@ from typing import Any, Union
 
 from .. import ospis
 from .model import ALGORITHMS, INT32_MAX, INT32_MIN, MULTIPLE_RTOL, System, split_name
+from ..names import name_problem
 from .model import _GLOB_CHARS, _NAME_RE, _is_number, _suggest, _toml_value, _tomlable
 
 # --------------------------------------------------------------------------- checks
@@ -37,6 +38,9 @@ def check_structure(system: System) -> list[str]:
     if not names:
         out.append(f"{loc}: the system has no components")
     seen: set[str] = set()
+    problem = name_problem(system.name)
+    if problem:
+        out.append(f"{loc}: system.name = {system.name!r} {problem}")
     for c in system.components:
         if not isinstance(c.name, str) or not _NAME_RE.match(c.name):
             out.append(f"{loc}: [components.{c.name}] component names must be plain names without dots")
@@ -246,8 +250,9 @@ def resolve(system: System) -> Resolution:
         p = system.resolve_fmu(c)
         label = f"[components.{c.name}]"
         if c.is_bare and not p.exists():
-            err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: no file {p} (bare names resolve in the FMU "
-                       f"directory; set system.fmu_dir or COSIM_FMU_DIR, or give a path)")
+            have = sorted(q.stem for q in p.parent.glob("*.fmu")) if p.parent.is_dir() else []
+            err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: no file {p}{_suggest(str(c.fmu), have)} (bare names "
+                       f"resolve in the FMU directory; set system.fmu_dir or COSIM_FMU_DIR, or give a path)")
             continue
         if not p.is_file():
             err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: no such file {p}")
@@ -516,6 +521,9 @@ def _expand_port(res: Resolution, i: int, text: str, src: tuple, dst: tuple, err
     where = f"{loc}: connections[{i}] {text!r}"
     (sc, sn, sg), (dc, dn, dg) = src, dst
     n0 = len(err)
+    known = res.system.component_names
+    if (sc in known and sc not in res.variables) or (dc in known and dc not in res.variables):
+        return []  # an FMU that could not be read: reported where it was read
     for side, comp, name, g in (("source", sc, sn, sg), ("destination", dc, dn, dg)):
         if g is not None:
             continue
