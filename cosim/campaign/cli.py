@@ -71,11 +71,60 @@ def _spec_from_args(args) -> CampaignSpec:
     return spec
 
 
+def _replay_spec(args: argparse.Namespace, out: Path) -> CampaignSpec:
+    """The spec of the campaign in ``out`` for ``--replay``: rebuilt from its manifest;
+    any option given must agree with it (a replay of another sample is no replay)."""
+    from .run import _manifest, _read_manifest
+    from .store import MANIFEST, manifest_differences
+
+    if not (out / MANIFEST).exists():
+        return _spec_from_args(args)
+    ms = _read_manifest(out)["spec"]
+    given = [o for o, v in (("--spec", args.spec), ("--runs", args.runs), ("--seed", args.seed),
+                            ("--stop-time", args.stop_time), ("scenario", args.scenario)) if v is not None]
+    if given:
+        spec = _spec_from_args(args)
+    elif ms.get("name") in BUILTIN_SPECS:
+        spec = load_spec(ms["name"])
+        changes: dict[str, Any] = {"seed": ms.get("seed"), "stop_time": ms.get("stop_time")}
+        if spec.sampling != "grid":
+            changes["runs"] = ms.get("runs")
+        if ms.get("scenario") != spec.scenario:
+            changes.update(scenario=ms.get("scenario"), base_dir=None)
+        spec = spec.replace(**changes)
+    else:
+        raise CampaignStateError(f"{out / MANIFEST}: the campaign {ms.get('name')!r} came from a spec file; "
+                                 f"give it with --spec FILE (and the options it ran with)")
+    diff = manifest_differences(ms, _manifest(spec, {})["spec"])
+    if diff:
+        raise CampaignStateError(f"--replay: {', '.join(given) or 'the spec'} differ(s) from the campaign in {out} "
+                                 f"({MANIFEST}):\n  " + "\n  ".join(diff)
+                                 + "\n  (replay reads the manifest: drop these options, or give the ones it ran with)")
+    return spec
+
+
 def main(args: argparse.Namespace) -> int:
     """``python -m cosim campaign``: run a campaign, print a line per run and the summary."""
     import sys
 
+    from ..engine.io import DirectoryLock
+
     try:
+        if getattr(args, "replay", None) is not None:
+            out = Path(args.out) if args.out else _default_out() / _spec_from_args(args).name
+            spec = _replay_spec(args, out)
+            with DirectoryLock(out, f"cosim campaign --replay {args.replay}"):
+                rep = replay(spec, out, args.replay)
+            print(f"replay of run {rep.run}: {rep.row.get('outcome')}, peak |xi| = {_g(rep.row.get('peak_max'), '.6g')}"
+                  f" -> {rep.out_dir}")
+            if rep.campaign_row is None:
+                print("no campaign row for this run yet: nothing to compare")
+            elif rep.differences:
+                print("DIFFERS from the campaign row:\n  " + "\n  ".join(rep.differences))
+                return 1
+            else:
+                print("figures of merit bitwise equal to the campaign row (timing columns excluded)")
+            return 0
         spec = _spec_from_args(args)
         if getattr(args, "show_spec", False):
             name = args.spec or (args.scenario if args.scenario in BUILTIN_SPECS else "model-uncertainty")
@@ -87,19 +136,9 @@ def main(args: argparse.Namespace) -> int:
             if not any((out / n).exists() for n in ("rows", "campaign.parquet", "campaign.csv")):
                 print(f"cosim campaign: --report-only: no rows in {out}", file=sys.stderr)
                 return 2
-            print("written: " + ", ".join(str(p) for p in rebuild_reports(spec, out)))
-            return 0
-        if getattr(args, "replay", None) is not None:
-            rep = replay(spec, out, args.replay)
-            print(f"replay of run {rep.run}: {rep.row.get('outcome')}, peak |xi| = {_g(rep.row.get('peak_max'), '.6g')}"
-                  f" -> {rep.out_dir}")
-            if rep.campaign_row is None:
-                print("no campaign row for this run yet: nothing to compare")
-            elif rep.differences:
-                print("DIFFERS from the campaign row:\n  " + "\n  ".join(rep.differences))
-                return 1
-            else:
-                print("figures of merit bitwise equal to the campaign row (timing columns excluded)")
+            with DirectoryLock(out, f"cosim campaign --report-only {spec.name}"):
+                written = rebuild_reports(spec, out)
+            print("written: " + ", ".join(str(p) for p in written))
             return 0
 
         def progress(row, done, total):

@@ -21,6 +21,7 @@ worker process runs one run at a time (findings.md section 4).
 from __future__ import annotations
 
 import hashlib
+import re
 import os
 import tempfile
 from pathlib import Path
@@ -71,8 +72,48 @@ def run_on_worker(fmus: Mapping[str, bytes], task: dict[str, Any]) -> dict[str, 
     return _worker(task)
 
 
+#: Seconds to reach a scheduler before the campaign is refused (environment: COSIM_DASK_CONNECT_TIMEOUT).
+CONNECT_TIMEOUT = 5.0
+_ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss|inproc)://[^\s/:]+(:\d{1,5})?/?$")
+
+
+def address_problem(address: str) -> str | None:
+    """Why ``address`` is no ``--dask`` value, or None."""
+    if address == "local" or _ADDRESS.match(address):
+        return None
+    return (f"--dask {address!r}: not a scheduler address; write tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786) "
+            f"or 'local'")
+
+
+def connect(address: str, workers: int):
+    """``(client, cluster or None)`` for ``address``, before the campaign writes anything.
+
+    Raises
+    ------
+    ConnectionError
+        Naming the address, if the scheduler cannot be reached within
+        :data:`CONNECT_TIMEOUT` seconds.
+    """
+    import logging
+
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - the extra is part of [test]
+        raise RuntimeError("--dask needs dask.distributed: pip install 'auv-ppc-cosim[dask]'") from exc
+    if address == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.WARNING)
+        return Client(cluster), cluster
+    timeout = float(os.environ.get("COSIM_DASK_CONNECT_TIMEOUT") or CONNECT_TIMEOUT)
+    try:
+        return Client(address, timeout=f"{timeout}s"), None
+    except (OSError, TimeoutError) as exc:
+        raise ConnectionError(f"--dask {address}: no scheduler answered within {timeout:g} s ({exc}); start one "
+                              f"(dask scheduler) or use --dask local") from None
+
+
 def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
-                    on_row: Callable[[dict[str, Any]], None], fmu_dir: Path) -> None:
+                    on_row: Callable[[dict[str, Any]], None], fmu_dir: Path, connection=None) -> None:
     """Run the tasks on a Dask cluster, ``on_row`` as each finishes.
 
     Parameters
@@ -83,11 +124,10 @@ def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
         (``tcp://host:8786``).
     fmu_dir
         The campaign's FMUs, sent to the workers as bytes.
+    connection
+        ``(client, cluster)`` from :func:`connect` (closed here); None: connect now.
     """
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError as exc:  # pragma: no cover - the extra is part of [test]
-        raise RuntimeError("--dask needs dask.distributed: pip install 'auv-ppc-cosim[dask]'") from exc
+    from distributed import as_completed
     from .run import _crashed_row, _short
 
     import logging
@@ -98,13 +138,7 @@ def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
     quiet = logging.getLogger("distributed")
     level = quiet.level
     quiet.setLevel(logging.WARNING)  # the cluster's INFO chatter is not the campaign's
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.WARNING)
-        client = Client(cluster)
-    else:
-        client = Client(address)
+    client, cluster = connection if connection is not None else connect(address, workers)
     futures = []
     try:
         shipped = client.scatter([fmus], broadcast=True)[0]

@@ -444,15 +444,34 @@ def rebuild_reports(spec: CampaignSpec, out_dir: str | Path, fmu_dir: str | Path
     the report.  Timings are kept from a previous summary.json if there is one."""
     from .store import read_parquet_rows
 
+    from .store import CampaignStateError
+
     out = Path(out_dir)
     parts = sorted((out / "rows").glob("run-*.parquet")) if (out / "rows").is_dir() else []
+    rows, damaged = None, []
     if parts:
-        rows = sorted((read_parquet_rows(p)[0] for p in parts), key=lambda r: r["run"])
-    elif (out / "campaign.parquet").exists():
-        rows = read_parquet_rows(out / "campaign.parquet")
-    else:
-        rows = read_rows(out / "campaign.csv")
-    old = _read_json(out / "summary.json") if (out / "summary.json").exists() else {}
+        try:
+            rows = sorted((read_parquet_rows(p)[0] for p in parts), key=lambda r: r["run"])
+        except Exception as exc:  # pyarrow raises its own types for a torn file
+            damaged.append(f"rows/ ({exc})")
+    if rows is None and (out / "campaign.parquet").exists():
+        try:
+            rows = read_parquet_rows(out / "campaign.parquet")
+        except Exception as exc:
+            damaged.append(f"{out / 'campaign.parquet'} ({str(exc).splitlines()[0][:200]})")
+    if rows is None and (out / "campaign.csv").exists():
+        try:
+            rows = read_rows(out / "campaign.csv")
+        except (OSError, ValueError, KeyError) as exc:
+            damaged.append(f"{out / 'campaign.csv'} ({exc})")
+    if rows is None:
+        raise CampaignStateError(f"{out}: --report-only: no readable rows: " + "; ".join(damaged or ["none found"]))
+    for d in damaged:
+        log.warning("damaged, skipped: %s; the report is rebuilt from the next source", d)
+    try:
+        old = _read_json(out / "summary.json") if (out / "summary.json").exists() else {}
+    except (OSError, ValueError):
+        old = {}
     keep = {k: old[k] for k in ("started", "load_average_start", "load_average_end", "fmu_sha256", "columns")
             if k in old}
     keep["rebuilt_from_csv"] = True

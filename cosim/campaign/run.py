@@ -408,7 +408,9 @@ def _tasks(spec: CampaignSpec, system, base, roles, indices: Sequence[int]):
 
 
 def _is_empty(out: Path) -> bool:
-    return not out.exists() or not any(out.iterdir())
+    from ..engine.io import DirectoryLock
+
+    return not out.exists() or not any(p.name != DirectoryLock.NAME for p in out.iterdir())
 
 
 def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_dir: str | Path | None = None,
@@ -450,17 +452,59 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
     CampaignInterrupted
         On SIGINT or SIGTERM, after every finished row and the reports were written.
     """
-    from .report import write_reports
+    from ..engine.io import DirectoryLock, check_writable
 
+    if dask is not None:
+        from .dask_backend import address_problem
+
+        if address_problem(dask):
+            raise CampaignSpecError([address_problem(dask)])
     system, roles = _plan(spec, fmu_dir)
     out = Path(out_dir) if out_dir is not None else _default_out() / spec.name
     new_manifest = _manifest(spec, _current_stamps(system))
+    connection = None
+    if dask is not None:  # reached before the folder is touched: a failed connection leaves it as it was
+        from .dask_backend import connect
+
+        try:
+            connection = connect(dask, spec.workers)
+        except ConnectionError as exc:
+            raise CampaignStateError(str(exc)) from None
+    try:
+        check_writable(out)
+        with DirectoryLock(out, f"cosim campaign {spec.name}"):
+            return _run_locked(spec, out, system, roles, new_manifest, progress, resume, overwrite, dask,
+                               connection)
+    finally:
+        if connection is not None and connection[0].status != "closed":
+            connection[0].close()
+            if connection[1] is not None:
+                connection[1].close()
+
+
+def _read_manifest(out: Path) -> dict[str, Any]:
+    """The campaign manifest in ``out``; CampaignStateError naming it if it is damaged."""
+    path = out / MANIFEST
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CampaignStateError(f"{path}: unreadable campaign manifest ({exc}); restore it, or start the "
+                                 f"campaign in another --out") from None
+    if not isinstance(doc, dict) or "spec" not in doc:
+        raise CampaignStateError(f"{path}: not a campaign manifest (no 'spec'); restore it, or use another --out")
+    return doc
+
+
+def _run_locked(spec, out, system, roles, new_manifest, progress, resume, overwrite, dask, connection):
+    """:func:`run_campaign` once ``out`` is locked."""
+    from .report import write_reports
+
     if not _is_empty(out):
         if resume:
             if not (out / MANIFEST).exists():
                 raise CampaignStateError(f"{out}: --resume: no {MANIFEST} (not a campaign folder, or one "
                                          f"written before manifests); use --overwrite to start again")
-            old = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+            old = _read_manifest(out)
             diff = manifest_differences(old, new_manifest)
             if diff:
                 raise CampaignStateError(f"{out}: --resume refused: the campaign differs from the one in "
@@ -468,7 +512,10 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
                                          + "\n  (run it again with the same spec, FMUs and packages, or use "
                                            "--overwrite / another --out)")
         elif overwrite:
-            Store.clear(out)
+            if not (out / MANIFEST).exists():
+                raise CampaignStateError(f"{out}: --overwrite: no {MANIFEST}, so the folder holds no campaign "
+                                         f"and nothing in it is removed; choose another --out")
+            Store.clear(out, _read_manifest(out))
         else:
             raise CampaignStateError(f"{out} is not empty (a previous campaign?); use --resume to continue it, "
                                      f"--overwrite to replace it, or another --out")
@@ -503,7 +550,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path | None = None, *, fmu_d
             else:
                 from .dask_backend import execute_on_dask
 
-                execute_on_dask(tasks, dask, spec.workers, on_row, out / "fmus")
+                execute_on_dask(tasks, dask, spec.workers, on_row, out / "fmus", connection)
     except CampaignInterrupted as exc:
         interrupted = exc
     except KeyboardInterrupt:

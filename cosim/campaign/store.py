@@ -18,10 +18,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
-import shutil
+import re
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -171,16 +172,30 @@ class Store:
         return [self.out / "campaign.parquet", self.out / "campaign.csv"]
 
     @staticmethod
-    def clear(out: Path) -> None:
-        """Remove what a campaign wrote into ``out`` (for ``--overwrite``): the
-        known output files, ``rows/`` and ``fmus/``; nothing else."""
+    def clear(out: Path, manifest: Mapping[str, Any]) -> None:
+        """Remove what the campaign of ``manifest`` wrote into ``out`` (for ``--overwrite``):
+        its output files, its part files ``rows/run-NNNNNN.parquet`` and its FMU copies
+        in ``fmus/`` (the models the manifest names); nothing else, and a folder
+        only once it is empty."""
         for name in OUTPUT_FILES:
             p = out / name
-            if p.exists():
+            if p.is_file() or p.is_symlink():
                 p.unlink()
-        for d in ("rows", "fmus"):
-            if (out / d).is_dir():
-                shutil.rmtree(out / d)
+        rows = out / "rows"
+        if rows.is_dir() and not rows.is_symlink():
+            for p in rows.iterdir():
+                if re.fullmatch(r"run-\d{6}\.parquet(\.tmp)?", p.name) and (p.is_file() or p.is_symlink()):
+                    p.unlink()
+        fmus = out / "fmus"
+        if fmus.is_dir() and not fmus.is_symlink():
+            for model in manifest.get("fmu_sha256") or {}:
+                for name in (f"{model}.fmu", f"{model}.fmu.tmp", f"{model}_OspModelDescription.xml"):
+                    p = fmus / name
+                    if "/" not in str(model) and (p.is_file() or p.is_symlink()):
+                        p.unlink()
+        for d in (rows, fmus):
+            with contextlib.suppress(OSError):  # kept if it holds anything else
+                d.rmdir()
 
 
 def versions() -> dict[str, str]:
