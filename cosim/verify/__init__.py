@@ -106,17 +106,26 @@ def main(args) -> int:
     except FileNotFoundError as exc:
         print(f"cosim {exc}", file=sys.stderr)
         return 2
-    fmu_dir = ensure_built()
+    from ..engine.io import DirectoryLock, check_writable
+    from ..usage import Interrupted, raise_on_signals
+
     out = Path(getattr(args, "out", None) or (home() / "verification"))
+    check_writable(out, ("summary.json", "summary.md"))
 
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     try:
-        res = run_study(cfg, out, fmu_dir=fmu_dir, progress=say)
+        with DirectoryLock(out, f"cosim verify {scenario}"), raise_on_signals():
+            fmu_dir = ensure_built()
+            res = run_study(cfg, out, fmu_dir=fmu_dir, progress=say)
     except (ValueError, FileNotFoundError) as exc:
         print(f"cosim {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(f"cosim verify: interrupted by {exc.reason}; the finished runs are in {out / 'summary.json'} "
+              f"(marked interrupted; no tables)", file=sys.stderr)
+        return exc.status
     print("\n".join(_verdict_lines(res)))
     print(f"wall time {res.wall_time:.0f} s; written to {out}: "
           + ", ".join(sorted({p.name for p in res.files})))

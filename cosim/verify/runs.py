@@ -409,9 +409,10 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
                      result.wall_time if result is not None else time.perf_counter() - t0,
                      result.steps if result is not None else 0, {})
     if data is not None and len(data):
-        out.peak_xi = {ch: float(data[f"{c}.xi_peak.{ch}"][-1]) for ch in _CHANNELS}
+        fin = result.with_final()  # after the last step, whatever the recording interval
+        out.peak_xi = {ch: float(fin[f"{c}.xi_peak.{ch}"][-1]) for ch in _CHANNELS}
         viol = data[f"{c}.funnel.violations"]
-        out.violations = int(viol[-1])
+        out.violations = int(fin[f"{c}.funnel.violations"][-1])
         bad = np.flatnonzero(viol > 0)
         if len(bad):
             out.exit_time = float(data["time"][bad[0]])

@@ -5,6 +5,8 @@ See :mod:`cosim.verify`.
 
 from __future__ import annotations
 
+import contextlib
+
 import itertools
 import logging
 import math
@@ -207,7 +209,11 @@ def run_study(config: StudyConfig, out_dir: str | os.PathLike, fmu_dir: str | os
     if progress:
         progress(f"verify: {sched.queued} tasks queued on {config.workers} workers "
                  f"(T = {T:g} s; step-limit probes are added as the searches go)")
-    sched.run()
+    try:
+        sched.run()
+    except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM raised by the command (cosim.usage.Interrupted)
+        _write_interrupted(out, config, runs, refs, sched, exc, time.perf_counter() - wall0)
+        raise
 
     # 3. tables
     ref = refs[config.scenario]
@@ -232,6 +238,27 @@ def run_study(config: StudyConfig, out_dir: str | os.PathLike, fmu_dir: str | os
     result.wall_time = time.perf_counter() - wall0
     result.files += write_tables(out, result)
     return result
+
+
+def _write_interrupted(out: Path, config: StudyConfig, runs: dict, refs: dict, sched: _Scheduler,
+                       exc: BaseException, wall: float) -> None:
+    """``summary.json`` of an interrupted study: marked ``interrupted``, with every finished run
+    (its outcome and peaks) and the number of runs not finished; the tables are not written."""
+    from ..analysis import write_json
+
+    reason = getattr(exc, "reason", None) or "SIGINT"
+    finished = [{"run": o.spec.describe(), "status": o.status(), "completed": o.completed,
+                 "t_reached": o.t_reached, "wall_time_s": o.wall_time, "peak_xi": o.peak_xi,
+                 "violations": o.violations, "exit_time": o.exit_time, "error": o.error}
+                for o in runs.values()]
+    with contextlib.suppress(FileNotFoundError):  # an earlier study's verdict must not stand beside this one
+        (out / "summary.md").unlink()
+    write_json(out / "summary.json", {
+        "interrupted": {"reason": reason, "after_s": wall, "runs_finished": len(finished),
+                        "tasks_not_finished": len(sched.tasks)},
+        "config": {"scenario": config.scenario, "stop_time": config.stop_time, "quick": config.quick},
+        "references_finished": sorted(scenario_label(k) for k in refs),
+        "finished": finished})
 
 
 def _flag(o: RunOutcome) -> str:

@@ -8,8 +8,12 @@ a check failed, 2 if an FMU (or an option file) cannot be read.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
 from pathlib import Path
+
+from ..io import DirectoryLock, OutputDirError, check_writable
 
 __all__ = ["add_arguments", "main"]
 
@@ -63,16 +67,63 @@ def main(args: argparse.Namespace) -> int:
         pairs.append((name.strip(), value.strip()))
     opts = Options(stop_time=args.stop_time, step=args.step, inputs=args.inputs, ref=args.ref,
                    timeout=args.timeout, jobs=args.jobs, lifecycles=args.lifecycles, parameters=tuple(pairs))
-    try:
-        report = check_fmus(args.fmus, opts, only)
-    except OptionsError as exc:
-        print(f"check: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:
-        print(f"check: {exc}", file=sys.stderr)
-        return 2
-    print(table(report))
-    if args.out:
-        pj, pm = write_reports(report, Path(args.out))
-        print(f"written: {pj}, {pm}")
+    out = Path(args.out) if args.out else None
+    with contextlib.ExitStack() as stack:
+        if out is not None:  # before any check runs: a file there, or an unwritable folder, is one line
+            try:
+                check_writable(out, ("report.json", "report.md"))
+                stack.enter_context(DirectoryLock(out, "check"))
+            except OutputDirError as exc:
+                print(f"check: --out: {exc}", file=sys.stderr)
+                return 2
+        stack.enter_context(_raise_on_signals())
+        try:
+            report = check_fmus(args.fmus, opts, only)
+        except OptionsError as exc:
+            print(f"check: {exc}", file=sys.stderr)
+            return 2
+        except ValueError as exc:
+            print(f"check: {exc}", file=sys.stderr)
+            return 2
+        except _Interrupted as exc:
+            report = getattr(exc, "report", None)
+            if out is not None and report is not None:
+                pj, pm = write_reports(report, out)
+                print(f"check: interrupted by {exc.reason}; the finished checks are in {pj}, {pm} (marked "
+                      f"interrupted)", file=sys.stderr)
+            else:
+                print(f"check: interrupted by {exc.reason}", file=sys.stderr)
+            return 128 + exc.signum
+        print(table(report))
+        if out is not None:
+            pj, pm = write_reports(report, out)
+            print(f"written: {pj}, {pm}")
     return report.exit_status
+
+
+class _Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM during the checklist."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum, self.reason = int(signum), signal.Signals(signum).name
+
+
+@contextlib.contextmanager
+def _raise_on_signals():
+    """SIGINT and SIGTERM raise :class:`_Interrupted` in the main thread while inside."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise _Interrupted(signum)
+
+    old = {sg: signal.signal(sg, _raise) for sg in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sg, h in old.items():
+            signal.signal(sg, h)

@@ -31,6 +31,8 @@ def markdown(report: Report) -> str:
     """``report.md``: per FMU, one row per check with status, evidence, FMI call and clause."""
     lines = ["# FMU compliance report", ""]
     j = report.to_json()
+    if getattr(report, "interrupted", None):
+        lines += [f"**Interrupted by {report.interrupted}**: only the checks that finished are listed.", ""]
     lines.append(f"Checked {len(report.fmus)} FMU(s) in {report.seconds:.1f} s: " +
                  ", ".join(f"{n} {s}" for s, n in j["counts"].items()) + f"; exit status {report.exit_status}.")
     lines.append("")

@@ -76,6 +76,8 @@ class Report:
     fmus: list[FmuReport]
     options: Options
     seconds: float = 0.0
+    #: None, or the signal that stopped the checklist (the unfinished checks are left out).
+    interrupted: str | None = None
 
     @property
     def exit_status(self) -> int:
@@ -91,7 +93,8 @@ class Report:
                   for s in (PASS, FAIL, SKIPPED, NA)}
         return {"checker": {"tool": "cosim.engine.check", "fmpy": fmpy.__version__, "python": sys.version.split()[0]},
                 "options": self.options.to_json(), "exit_status": self.exit_status, "counts": counts,
-                "seconds": round(self.seconds, 2), "fmus": [f.to_json() for f in self.fmus]}
+                "seconds": round(self.seconds, 2), "interrupted": self.interrupted,
+                "fmus": [f.to_json() for f in self.fmus]}
 
 
 # --------------------------------------------------------------------------- children
@@ -109,8 +112,10 @@ class _Server:
     def __init__(self):
         import subprocess
 
+        # its own session: a terminal's Ctrl-C reaches the checker, which stops the server
+        # (and its child) itself, instead of a KeyboardInterrupt traceback from the server
         self.p = subprocess.Popen([sys.executable, "-m", "cosim.engine.check.server"], stdin=subprocess.PIPE,
-                                  stdout=subprocess.PIPE, text=True, bufsize=1)
+                                  stdout=subprocess.PIPE, text=True, bufsize=1, start_new_session=True)
 
     def run(self, req: dict) -> dict:
         self.p.stdin.write(json.dumps(req) + "\n")
@@ -127,6 +132,28 @@ class _Server:
         except Exception:  # pragma: no cover - best effort
             self.p.kill()
 
+    def kill(self) -> None:
+        """End the server and the child it is waiting for (an interrupt: no check is let finish)."""
+        group = self._child_group()
+        try:
+            if group:
+                os.killpg(group, signal.SIGKILL)
+            self.p.kill()
+        except OSError:
+            pass
+        try:
+            self.p.wait(10)
+        except Exception:  # pragma: no cover - best effort
+            pass
+
+    def _child_group(self) -> int | None:
+        """The process group of the server's running child (it calls setpgid(0, 0)), if any."""
+        try:
+            kids = Path(f"/proc/{self.p.pid}/task/{self.p.pid}/children").read_text().split()
+        except OSError:
+            return None
+        return int(kids[0]) if kids else None
+
 
 _LOCAL = threading.local()
 _SERVERS: list[_Server] = []
@@ -142,11 +169,12 @@ def _server() -> _Server:
     return s
 
 
-def close_servers() -> None:
-    """End the fork servers this process started."""
+def close_servers(kill: bool = False) -> None:
+    """End the fork servers this process started (``kill``: at once, with their running children)."""
     with _LOCK:
         while _SERVERS:
-            _SERVERS.pop().close()
+            s = _SERVERS.pop()
+            s.kill() if kill else s.close()
     _LOCAL.__dict__.clear()
 
 
@@ -343,19 +371,35 @@ def check_fmus(paths: list[str | Path], opts: Options = Options(), only: Optiona
         rep.results = [(c, None) for c in checks]
         jobs += [(rep, i, c, model) for i, c in enumerate(checks)]
 
+    stopping = threading.Event()
+
     def work(job):
         rep, i, c, model = job
         o = _run_one(c, model, opts)
+        if stopping.is_set():  # cut short by the interrupt: not an outcome of the FMU
+            return
         rep.results[i] = (c, o)
         if progress:
             progress(rep.fmu, c, o)
 
-    try:
-        with ThreadPoolExecutor(max_workers=max(1, opts.jobs)) as pool:
-            list(pool.map(work, jobs))
-    finally:
-        close_servers()
     import shutil
 
-    shutil.rmtree(tmp, ignore_errors=True)
+    pool = ThreadPoolExecutor(max_workers=max(1, opts.jobs))
+    try:
+        for f in [pool.submit(work, j) for j in jobs]:
+            f.result()
+    except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM raised by the caller: keep what finished
+        stopping.set()
+        pool.shutdown(wait=False, cancel_futures=True)
+        close_servers(kill=True)
+        pool.shutdown(wait=True)
+        for rep in reports:
+            rep.results = [(c, o) for c, o in rep.results if o is not None]
+        exc.report = Report(reports, opts, time.perf_counter() - t0,
+                            interrupted=getattr(exc, "reason", None) or "SIGINT")
+        raise
+    finally:
+        pool.shutdown(wait=True)
+        close_servers()
+        shutil.rmtree(tmp, ignore_errors=True)
     return Report(reports, opts, time.perf_counter() - t0)
