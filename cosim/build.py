@@ -228,8 +228,23 @@ def build_all(dest: Path | None = None, force: bool = False, models=MODELS) -> l
 
 
 def ensure_built(dest: Path | None = None) -> Path:
-    """Build missing or outdated FMUs; return the FMU directory."""
+    """Build missing or outdated FMUs; return the FMU directory.
+
+    Raises
+    ------
+    cosim.engine.io.OutputDirError
+        Naming the directory and the variables that move it, if FMUs must be
+        built and the directory cannot take them (read-only, a file in its place).
+    """
+    from .engine.io import OutputDirError, check_writable
+
     dest = _dest(dest)
+    if not all(is_up_to_date(m, dest) for m in MODELS):
+        try:
+            check_writable(dest, [f"{m}.fmu" for m in MODELS])
+        except OutputDirError as exc:
+            raise OutputDirError(f"cannot build the FMUs: {str(exc).split('; choose')[0]}; set AUV_COSIM_HOME "
+                                 f"(or --home) or COSIM_FMU_DIR to a writable directory") from None
     for r in build_all(dest):
         if r.built:
             log.info("built %s in %.1f s", r.path, r.seconds)

@@ -7,7 +7,8 @@ One root, :func:`home`, chosen in this order:
    (``pyproject.toml`` and ``fmu_sources/`` beside the ``cosim`` package) whose
    ``artifacts/`` is writable, so that the README's commands write there;
 3. ``$XDG_DATA_HOME/auv-ppc-cosim`` (default ``~/.local/share/auv-ppc-cosim``),
-   for an installed wheel.
+   for an installed wheel; a relative ``XDG_DATA_HOME`` is ignored, and an
+   empty or relative ``HOME`` is refused (never the filesystem root).
 
 Below it: ``fmus/`` (or ``$COSIM_FMU_DIR``), ``runs/<scenario>/``,
 ``verification/``, ``campaigns/<name>/``, ``comparisons/<scenario>/``.
@@ -44,8 +45,17 @@ def home() -> Path:
     root = checkout_root()
     if root is not None and os.access(root / "artifacts" if (root / "artifacts").exists() else root, os.W_OK):
         return root / "artifacts"
-    data = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(data).expanduser() / "auv-ppc-cosim"
+    data = os.environ.get("XDG_DATA_HOME") or ""
+    if not os.path.isabs(data):  # the XDG spec: a relative value is to be ignored
+        user = os.environ.get("HOME", "")
+        if not os.path.isabs(user) or user.rstrip("/") == "":
+            from .engine.io import OutputDirError
+
+            raise OutputDirError(f"HOME is {user!r}, which names no home directory (and XDG_DATA_HOME is unset): "
+                                 f"nothing is written under the filesystem root; set HOME, XDG_DATA_HOME or "
+                                 f"AUV_COSIM_HOME (or --home DIR)")
+        data = os.path.join(user, ".local", "share")
+    return Path(data) / "auv-ppc-cosim"
 
 
 def fmu_dir() -> Path:

@@ -114,7 +114,7 @@ def main(argv=None) -> int:
         if w is None:
             raise
         print(f"cosim {args.command}: cannot write {w.filename or 'a file'}: {WRITE_ERRNOS[w.errno]} "
-              f"({errno.errorcode.get(w.errno, w.errno)}); the previous files there are left as they were",
+              f"({errno.errorcode.get(w.errno, w.errno)}); nothing was replaced by a partial file",
               file=sys.stderr)
         return 1
 

@@ -141,6 +141,12 @@ class Master:
             try:
                 u.inst = fmi.Instance(u.name, u.path, u.md, self.sink, self.callbacks)
             except LoadError as exc:
+                cause = exc.__cause__
+                if _write_failure(cause):  # the disk refused the extraction: a write failure, not the FMU's
+                    import tempfile
+
+                    cause.filename = cause.filename or f"{tempfile.gettempdir()} (extracting {u.path.name})"
+                    raise cause from None
                 raise self._fail(u, exc.call, self.t0, None, exc.detail) from exc
 
     def _set_parameters(self, u: Unit) -> None:
