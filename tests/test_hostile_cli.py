@@ -311,18 +311,18 @@ def test_a_finished_run_is_written_before_teardown(env, tmp_path):
 def test_a_file_size_limit_is_a_write_failure_and_keeps_the_previous_result(env, tmp_path):
     out = tmp_path / "o"
     assert cosim(env, "run", "paper", "--stop-time", 2, "--out", out).returncode == 0
-    before = {p.name: sha(p) for p in out.iterdir() if p.is_file()}
+    before = {p.name: sha(p) for p in out.iterdir() if p.is_file() and p.name != ".cosim.lock"}
     limit = (out / "results.csv").stat().st_size // 2
 
     def small_files():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    r = subprocess.run([sys.executable, "-m", "cosim", "run", "paper", "--stop-time", 2, "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "cosim", "run", "paper", "--stop-time", "2", "--out", str(out)],
                        capture_output=True, text=True, env=env, preexec_fn=small_files, timeout=300)
     one_line(r, 1, "cannot write", "EFBIG")
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "load failed" not in r.stderr
-    assert {p.name: sha(p) for p in out.iterdir() if p.is_file()} == before
+    assert {p.name: sha(p) for p in out.iterdir() if p.is_file() and p.name != ".cosim.lock"} == before
     assert not list(out.glob(".*.tmp-*"))
 
 
@@ -352,11 +352,10 @@ def test_a_failing_rerun_leaves_no_figure_of_the_earlier_run(env, tmp_path):
     assert cosim(env, "run", "paper", "--stop-time", 0.2, "--out", out).returncode == 0
     assert (out / "trajectory.png").exists() and (out / "errors.png").exists()
     r = cosim(env, "run", "paper", "--stop-time", 0.2, "--set", "controller.k_u=0", "--out", out)
-    assert r.returncode in (1, 2), r.stderr
-    if r.returncode == 1:
-        s = json.loads((out / "summary.json").read_text())
-        assert s["failure"] and s["figures"] == []
-        assert not (out / "trajectory.png").exists() and not (out / "errors.png").exists()
+    assert r.returncode == 1, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failure"]["component"] == "controller"
+    assert not (out / "trajectory.png").exists() and not (out / "errors.png").exists()
 
 
 # --------------------------------------------------------------------------- one line, never a traceback
