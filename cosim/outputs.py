@@ -52,6 +52,9 @@ def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = No
                                 "macro_steps": result.steps}
     final = result.with_final() if hasattr(result, "with_final") else result.data
     summary = summarize(final, cp, controller=cname, wall_time=result.wall_time, steps=result.steps, extra=extra)
+    if len(final) != len(result.data):  # the verdicts saw one more row than results.csv holds
+        summary["samples"] = len(result.data)
+        summary["outputs_read_after_last_step_at"] = float(final["time"][-1])
     drawn: set[str] = set()
     # stale figures go before the new summary lands, so no reader pairs them
     for name in FIGURES:
