@@ -52,6 +52,7 @@ class ControllerRun:
     wall_time: float
     steps: int
     out_dir: Path | None
+    interrupted: str | None = None
 
 
 def ppc_params(system: System) -> tuple[PpcParams, str]:
@@ -89,26 +90,29 @@ def _steady_note(params: PpcParams, stop_time: float) -> str:
 
 
 def run_controller(system: System, key: str, out_dir: Path | None = None,
-                   parameters: Mapping[str, float] | None = None) -> ControllerRun:
+                   parameters: Mapping[str, float] | None = None, halt=None) -> ControllerRun:
     """Run ``system`` with controller ``key`` (of :data:`.swap.CONTROLLERS`) in the controller's place,
     with ``parameters`` for it (:func:`.swap.swap_controller`).
 
     Writes ``results.csv`` and ``system.toml`` to ``out_dir`` if given.  An
     FMU failure is caught: the run keeps its partial recording and the failure.
+    A ``halt`` requested during the run (a signal) stops it at the next step:
+    ``interrupted`` holds the reason, never a failure.
     """
     from ..engine.errors import CosimError
     from ..studies.runner import Case, execute
 
     sys_k = swap_controller(system, CONTROLLERS[key], parameters)
     roles = roles_of(sys_k)
-    r = execute(Case(key, system=sys_k, out_dir=out_dir), controller=roles.controller)
+    r = execute(Case(key, system=sys_k, out_dir=out_dir, halt=halt), controller=roles.controller)
     if r.error is not None and not isinstance(r.error, CosimError):  # not a run's failure: the caller's to report
         raise r.error
     failure = None
     if r.error is not None:
         failure = {"component": r.error.component, "call": r.error.call, "time": r.error.time,
                    "message": str(r.error).splitlines()[0][:500]}
-    return ControllerRun(key, CONTROLLERS[key], sys_k, roles, r.data, failure, r.wall_time, r.steps, out_dir)
+    return ControllerRun(key, CONTROLLERS[key], sys_k, roles, r.data, failure, r.wall_time, r.steps, out_dir,
+                         r.result.interrupted if r.result is not None else None)
 
 
 def comparison_record(system: System, runs: Sequence[ControllerRun], params: PpcParams, source: str,
@@ -129,7 +133,8 @@ def comparison_record(system: System, runs: Sequence[ControllerRun], params: Ppc
     }
     for r in runs:
         entry: dict[str, Any] = {
-            "model": r.model, "completed": r.failure is None, "failure": r.failure,
+            "model": r.model, "completed": r.failure is None and r.interrupted is None, "failure": r.failure,
+            "interrupted": r.interrupted,
             "run_dir": (str(r.out_dir.relative_to(out)) if out is not None and r.out_dir is not None
                         else (str(r.out_dir) if r.out_dir else None)),
             "roles": {"controller": r.roles.controller, "plant": r.roles.plant,
@@ -178,6 +183,10 @@ def markdown(rec: Mapping[str, Any]) -> str:
              "| e_d RMS / peak [m] | \\|e_o\\| RMS / peak | \\|e_t\\| RMS / peak | IAE e_d [m s] "
              "| settling d, o, t [s] |",
              "|---|---|---|---|---|---|---|---|---|"]
+    if rec.get("interrupted"):
+        i = rec["interrupted"]
+        lines[3:3] = [f"**Interrupted by {i['reason']}**" + (f" during {i['controller']}" if i["controller"] else "")
+                      + (f"; not run: {', '.join(i['not_run'])}" if i["not_run"] else "") + ".", ""]
     for key, c in rec["controllers"].items():
         m = c["metrics"]
         if not m.get("samples"):
@@ -185,7 +194,8 @@ def markdown(rec: Mapping[str, Any]) -> str:
             continue
         fu, er, st = m["funnel"], m["errors"], m["settling_time"]
         own = f"; own count {c['own_funnel_violations']}" if "own_funnel_violations" in c else ""
-        done = "yes" if c["completed"] else f"no (t = {_f(c['failure']['time'])} s)"
+        done = ("yes" if c["completed"] else f"no: interrupted by {c['interrupted']}" if c.get("interrupted")
+                else f"no (t = {_f(c['failure']['time'])} s)")
         lines.append(
             f"| {key} | {done} | {_f(fu['held'])} ({', '.join(str(fu['exits'][ch]) for ch in ORIENTATION_CHANNELS)}; "
             f"{fu['exits_below_rho_low']}{own}) | {', '.join(_f(fu['peak_abs_xi'][ch]) for ch in ORIENTATION_CHANNELS)} "
@@ -248,7 +258,7 @@ def tunings(system: System, controllers: Sequence[str], model_error: float = 0.0
 
 
 def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
-            out: Path | None = None, model_error: float = 0.0) -> dict[str, Any]:
+            out: Path | None = None, model_error: float = 0.0, halt=None) -> dict[str, Any]:
     """Run ``system`` with each of ``controllers`` in its controller's place; return the comparison.
 
     Parameters
@@ -262,6 +272,10 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
         controller, and :data:`COMPARISON_FILES` in ``out``, each written atomically.
     model_error : float
         Relative error of the nominal model LOS-PID's rule is tuned on (0.2: masses and dampings x1.2).
+    halt : cosim.engine.master.Halt, optional
+        Once requested (a signal), the running controller stops at its next
+        step, the others are not run, and the record says ``interrupted``
+        (reason, controller, the controllers not run); what ran is kept.
 
     Returns
     -------
@@ -274,9 +288,17 @@ def compare(system: System, controllers: Sequence[str] = ("ppc", "los-pid"),
     params, source = ppc_params(system)
     steady_from = steady_window(params, system.stop_time)
     tuned = tunings(system, controllers, model_error)
-    runs = [run_controller(system, k, None if out is None else Path(out) / k, tuned.get(k)) for k in controllers]
+    runs = []
+    for k in controllers:
+        if halt is not None and halt.reason:
+            break
+        runs.append(run_controller(system, k, None if out is None else Path(out) / k, tuned.get(k), halt))
     rec = comparison_record(system, runs, params, source, steady_from, out=None if out is None else Path(out))
     rec["model_error"] = model_error
+    if halt is not None and halt.reason:
+        stopped = next((r.key for r in runs if r.interrupted), None)
+        rec["interrupted"] = {"reason": halt.reason, "controller": stopped,
+                              "not_run": [k for k in controllers if k not in {r.key for r in runs}]}
     if out is not None:
         from ..analysis.metrics import write_json
         from ..engine.io import write_text

@@ -60,6 +60,9 @@ class Case:
     extra
         What the study's worker function needs besides the run (labels, a
         steady-state window, ...); the runner does not read it.
+    halt
+        A :class:`cosim.engine.master.Halt` the run looks at before every step
+        (a command's signal handler requests it); None: none.
     """
 
     id: Any
@@ -72,6 +75,7 @@ class Case:
     out_dir: str | Path | None = None
     priority: float = 0.0
     extra: Mapping[str, Any] = field(default_factory=dict)
+    halt: Any = field(default=None, compare=False)
 
     def load(self):
         """The system this case runs (raises what loading or an override raises)."""
@@ -197,7 +201,7 @@ def execute(case: Case, prepare: Callable[[Any], Any] | None = None, controller:
     t0 = time.perf_counter()
     error: BaseException | None = None
     try:
-        result = run(system, out_dir=None if case.out_dir is None else Path(case.out_dir))
+        result = run(system, out_dir=None if case.out_dir is None else Path(case.out_dir), halt=case.halt)
     except CosimError as exc:
         result, error = exc.result, exc
     except SystemDescriptionError as exc:  # refused by the master's resolution, before any FMU
@@ -205,7 +209,8 @@ def execute(case: Case, prepare: Callable[[Any], Any] | None = None, controller:
     except Exception as exc:  # a bug below the study: keep it with the case
         result, error = None, exc
     wall = time.perf_counter() - t0
-    data = result.data if result is not None else _EMPTY
+    # the outputs read after the last step too: verdicts never depend on the recording interval
+    data = result.with_final() if result is not None else _EMPTY
     steps = int(result.steps) if result is not None else 0
     return Run(case, classify(error, steps, data, roles.controller), system, roles, result, data, error, wall,
                steps)

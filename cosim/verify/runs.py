@@ -419,7 +419,8 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
                      result.wall_time if result is not None else time.perf_counter() - t0,
                      result.steps if result is not None else 0, {}, outcome=r.outcome)
     if data is not None and len(data):
-        out.peak_xi, out.violations = own_funnel(data, c)
+        fin = result.with_final() if result is not None else data  # after the last step, whatever the interval
+        out.peak_xi, out.violations = own_funnel(fin, c)
         viol = data[f"{c}.funnel.violations"]
         bad = np.flatnonzero(viol > 0)
         if len(bad):
