@@ -87,8 +87,9 @@ def load(args):
     return system
 
 
-#: Files ``run`` writes into its output directory.
-RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png", "actuators.png")
+#: Files ``run`` may write into its output directory (which of them depends on the system).
+RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png", "actuators.png",
+             "outputs.png")
 
 
 def failure_record(exc) -> dict:
@@ -101,9 +102,48 @@ def failure_record(exc) -> dict:
             "message": str(exc)}
 
 
-def write_outputs(result, system, out: Path, failure: dict | None = None) -> dict:
-    """summary.json, trajectory.png and errors.png for a (possibly partial, possibly empty) result,
-    each written atomically."""
+def is_project_system(system) -> bool:
+    """True if the system has this project's controller role (:func:`cosim.roles.roles`): its
+    figures of merit and figures apply; otherwise a run is summarized generically."""
+    from .roles import roles
+
+    return "controller" in roles(system)
+
+
+def _generic_outputs(result, system, out: Path, failure: dict | None) -> tuple[dict, list[Path]]:
+    """summary.json (:func:`cosim.engine.summary.generic_summary`) and outputs.png of a run of
+    anyone's system."""
+    from .analysis import versions, write_json
+    from .engine.summary import generic_summary
+    from .engine.system import resolve
+    from .plots import outputs_figure
+
+    res = resolve(system)
+    summary = generic_summary(result, res, failure)
+    summary["versions"] = versions()
+    write_json(out / "summary.json", summary)
+    written = [out / "summary.json"]
+    names = set(result.data.dtype.names or ())
+    outputs = {c: [f"{c}.{v.name}" for v in res.descriptions[c].modelVariables
+                   if v.causality == "output" and f"{c}.{v.name}" in names]
+               for c in system.component_names if c in res.descriptions}
+    if len(result.data) > 1 and any(outputs.values()):
+        outputs_figure(result.data, out / "outputs.png", outputs, title=f"{system.name}: recorded outputs")
+        written.append(out / "outputs.png")
+    return summary, written
+
+
+def write_outputs(result, system, out: Path, failure: dict | None = None) -> tuple[dict, list[Path]]:
+    """summary.json and the figures of a (possibly partial, possibly empty) result, each written
+    atomically; return the summary and the files written.
+
+    A system with this project's roles (:func:`is_project_system`) gets the project's figures of
+    merit (:func:`cosim.analysis.summarize`) and the figures whose columns were recorded
+    (trajectory.png, errors.png, actuators.png); any other system the generic summary and
+    outputs.png (each component's recorded outputs).
+    """
+    if not is_project_system(system):
+        return _generic_outputs(result, system, out, failure)
     from .analysis import settling_time, summarize, write_json
     from .engine.io import atomic_path
     from .plots import errors_figure, trajectory_figure
@@ -123,6 +163,7 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
     summary = summarize(result.data, cp, controller=cname, wall_time=result.wall_time,
                         steps=result.steps, extra=extra)
     write_json(out / "summary.json", summary)
+    written = [out / "summary.json"]
     if len(result.data) > 1:
         names = result.data.dtype.names
         found = roles(system)
@@ -131,11 +172,13 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
             with atomic_path(out / "trajectory.png") as tmp:
                 trajectory_figure(result.data, tmp, title=f"{system.name}: trajectory",
                                   plant=plant, reference=ref, disturbance=dist)
+            written.append(out / "trajectory.png")
         if f"{cname}.err.e_d" in names:
             P = PpcParams(**{k: v for k, v in cp.items() if k != "strict"})
             with atomic_path(out / "errors.png") as tmp:
                 errors_figure(result.data, tmp, cp, steady_from=settling_time(P),
                               controller=cname, title=f"{system.name}: tracking errors and funnels")
+            written.append(out / "errors.png")
         alloc = system.component(found["allocator"]) if "allocator" in found else None
         if alloc is not None and f"{alloc.name}.cmd.n" in names:  # actuator loop: commands vs limits
             from .plots import actuator_figure
@@ -143,13 +186,31 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
                 actuator_figure(result.data, tmp, limits=alloc.parameters, controller=cname,
                                 allocator=alloc.name, plant=plant,
                                 title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
-    return summary
+            written.append(out / "actuators.png")
+    return summary, written
+
+
+def _written_line(out: Path, files) -> str:
+    """``written: DIR/results.csv, system.toml, ...``: the engine's two files, then ``files``."""
+    from .engine.master import OUTPUT_FILES
+
+    names = list(OUTPUT_FILES) + [Path(f).name for f in files]
+    return f"written: {out}/{names[0]}, " + ", ".join(names[1:])
+
+
+def _print_generic(summary: dict) -> None:
+    comps = ", ".join(f"{n} ({c.get('model_name', '?')}, FMI {c.get('fmi_version', '?')}): {c['status']}"
+                      for n, c in summary["components"].items())
+    print(f"  t = {summary['time_reached']:.6g} s of {summary['stop_time']:g} s reached; {comps}")
+    print(f"  {len(summary['variables'])} recorded variables ({summary['samples']} samples each): "
+          f"minimum, maximum and final value of each in summary.json")
 
 
 def cmd_run(args) -> int:
     from .build import ensure_built
     from .engine.io import DirectoryLock, check_writable
     from .engine.master import EXIT_STATUS, CosimError, Halt, run, stop_on_signals
+    from .roles import roles
 
     system = load(args)
     out = Path(args.out) if args.out else paths.home() / "runs" / system.name
@@ -161,35 +222,42 @@ def cmd_run(args) -> int:
     # a second run to the same directory is refused, and an interrupt while
     # the files are written lets them finish (they are renamed into place).
     with DirectoryLock(out, f"cosim run {system.name}"), stop_on_signals(halt):
-        ensure_built()
+        if any(c.is_bare for c in system.components) or roles(system):  # the project's FMUs
+            ensure_built()
         try:
             result = run(system, out_dir=out, progress=bar, halt=halt)
         except CosimError as exc:
             bar.close()
             print(f"cosim: run failed: {exc}", file=sys.stderr)
             if exc.result is not None:
-                write_outputs(exc.result, system, out, failure=failure_record(exc))
-                print(f"cosim: the {len(exc.result.data)} rows recorded up to the failure, and summary.json "
-                      f"with the failure, are in {out}", file=sys.stderr)
+                _, files = write_outputs(exc.result, system, out, failure=failure_record(exc))
+                print(f"cosim: the {len(exc.result.data)} rows recorded up to the failure are in {out}; "
+                      f"{_written_line(out, files)} (summary.json with the failure)", file=sys.stderr)
             return 1
         bar.close()
-        summary = write_outputs(result, system, out)
+        summary, files = write_outputs(result, system, out)
     if result.interrupted:
         print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s; the "
               f"{len(result.data)} rows recorded so far are in {out} (summary.json marks the run as "
-              f"interrupted)", file=sys.stderr)
+              f"interrupted); {_written_line(out, files)}", file=sys.stderr)
         return EXIT_STATUS.get(result.interrupted, 1)
-    ss = summary.get("steady_state", {})
-    peaks = ", ".join(f"{k}: {v['peak_abs_xi']:.3f}" for k, v in summary["funnel"].items())
+    us = result.wall_time / result.steps * 1e6 if result.steps else 0.0
+    rtf = result.steps * system.step / result.wall_time if result.wall_time > 0 else 0.0
     print(f"{system.name}: {result.steps} steps of {system.step:g} s ({system.algorithm}) in "
-          f"{result.wall_time:.1f} s, {summary.get('real_time_factor', 0):.1f}x real time, "
-          f"{summary.get('us_per_macro_step', 0):.1f} us per macro-step")
-    print(f"  funnel held: {summary['funnel_held']} (violations: {summary['violations']}); peak |xi|: {peaks}")
-    if "e_d_min" in ss:
-        print(f"  steady state (t >= {ss['from_time']:.1f} s): e_d in [{ss['e_d_min']:.4f}, {ss['e_d_max']:.4f}] m, "
-              f"max|e_o| = {ss['abs_e_o_max']:.2e}, max|e_t| = {ss['abs_e_t_max']:.2e}; "
-              f"paper specs met: {ss['meets_paper_specs']}")
-    print(f"  written: {out}/results.csv, summary.json, trajectory.png, errors.png")
+          f"{result.wall_time:.1f} s, {rtf:.1f}x real time, {us:.1f} us per macro-step")
+    if not is_project_system(system):
+        _print_generic(summary)
+    else:
+        ss = summary.get("steady_state", {})
+        if summary.get("funnel"):
+            peaks = ", ".join(f"{k}: {v['peak_abs_xi']:.3f}" for k, v in summary["funnel"].items())
+            print(f"  funnel held: {summary['funnel_held']} (violations: {summary['violations']}); "
+                  f"peak |xi|: {peaks}")
+        if "e_d_min" in ss:
+            print(f"  steady state (t >= {ss['from_time']:.1f} s): e_d in [{ss['e_d_min']:.4f}, "
+                  f"{ss['e_d_max']:.4f}] m, max|e_o| = {ss['abs_e_o_max']:.2e}, max|e_t| = "
+                  f"{ss['abs_e_t_max']:.2e}; paper specs met: {ss['meets_paper_specs']}")
+    print(f"  {_written_line(out, files)}")
     return 0
 
 

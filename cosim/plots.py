@@ -5,6 +5,7 @@
 the steady state (Fig. 4).  ``actuator_figure``: demanded against achieved
 wrench and the actuator commands against their limits (a WrenchAllocator in
 the loop).  ``funnels_figure``: all six normalized errors against |xi| < 1.
+``outputs_figure``: each component's recorded outputs, for any system.
 All take the recorded structured array.  For comparisons of controllers
 (:mod:`cosim.compare`): ``comparison_errors_figure`` overlays several
 controllers' e_d, e_o, e_t on PPC's funnels, ``comparison_effort_figure``
@@ -327,6 +328,46 @@ def comparison_effort_figure(runs: Sequence[tuple[str, np.ndarray, Mapping[str, 
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
     fig.suptitle(title or "Control effort")
+    fig.tight_layout()
+    save(fig, path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+#: Curves drawn in one panel of :func:`outputs_figure` before the rest are left out (and said so).
+OUTPUTS_PER_PANEL = 12
+
+
+def outputs_figure(data: np.ndarray, path: Path, outputs: Mapping[str, Sequence[str]], title: str = "") -> Path:
+    """Each component's recorded outputs against time, one panel per component.
+
+    The figure of a run of anyone's system (no roles of this project).  A panel holds at most
+    :data:`OUTPUTS_PER_PANEL` curves; its title says how many more were recorded.  Booleans are
+    drawn as 0 and 1.
+
+    Parameters
+    ----------
+    data
+        The recorded structured array (``time`` and ``component.variable`` columns).
+    outputs
+        ``{component: [column, ...]}``: the columns to draw, panels in this order; components
+        without columns get no panel.
+    """
+    plt = _plt()
+    panels = [(c, list(cols)) for c, cols in outputs.items() if cols]
+    if not panels:
+        raise ValueError("no recorded output to draw")
+    t = data["time"]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.4 * len(panels) + 0.8), sharex=True, squeeze=False)
+    for ax, (comp, cols) in zip(axes[:, 0], panels):
+        for col in cols[:OUTPUTS_PER_PANEL]:
+            ax.plot(t, data[col].astype(np.float64), lw=1, label=col.split(".", 1)[1])
+        more = len(cols) - OUTPUTS_PER_PANEL
+        ax.set_title(comp + (f" ({more} more outputs recorded, not drawn)" if more > 0 else ""), fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7, ncol=2 if len(cols) > 6 else 1)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(title or "Recorded outputs")
     fig.tight_layout()
     save(fig, path, dpi=110)
     plt.close(fig)
