@@ -25,15 +25,20 @@ Formats
       description="oms-ma" stepSize=h`` (the weakly coupled system's master).
 
     A third annotation, ``type="org.auv-ppc-cosim"`` on the system, records
-    what SSP cannot say: our master's algorithm and stepping order and the
-    recording interval, so that nothing of the scenario is lost.
+    what SSP cannot say: our master's algorithm and stepping order, the
+    recording interval and the recorded variables (``cosim:Record``), so that
+    nothing of the scenario is lost (:mod:`cosim.engine.system.ssp` reads it
+    back).
 ``osp``
     ``DIR/OspSystemStructure.xml`` (OSP system structure 0.1, the format of
     libcosim's ``osp_config_parser``) and the FMUs beside it: one
     ``Simulator`` per component (``source`` relative to the file,
     ``stepSize`` = h), an ``InitialValue`` for every scenario parameter,
     one ``VariableConnection`` per scalar connection, ``BaseStepSize`` = h
-    and ``Algorithm`` ``fixedStep``.
+    and ``Algorithm`` ``fixedStep``.  The OSP schema has no extension point,
+    so our master's algorithm, order and recording travel in a processing
+    instruction ``<?auv-ppc-cosim {json}?>`` (which libcosim skips), for
+    :mod:`cosim.engine.system.osp` to read back.
 ``container``
     ``DIR/<name>.fmu``: the whole closed loop as one FMI 2.0 co-simulation
     FMU built with fmu-manipulation-toolbox (``fmucontainer``'s library),

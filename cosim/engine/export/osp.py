@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Mapping, Union
 
 from ..system import Resolution, ResolvedConnection, System, check_port_connection
+from ..system.importing import MASTER_PI, master_settings_json
 from .common import (OSP_FILE, OSP_NS, _fmu_file_names, _parameters, _resolved, copy_sidecars, format_value,
                      step_nanoseconds)
 
@@ -155,6 +156,9 @@ def osp_document(system: System, fmu_names: Mapping[str, str] | None = None,
         ET.SubElement(vg, "VariableGroup", {"simulator": gc.src, "name": gc.src_group})
         ET.SubElement(vg, "VariableGroup", {"simulator": gc.dst, "name": gc.dst_group})
     ET.indent(root)
+    # What the OSP format cannot say (our master's algorithm, order and recording), for our own
+    # importer (cosim.engine.system.osp); a processing instruction, which libcosim skips.
+    root.insert(0, ET.ProcessingInstruction(MASTER_PI, master_settings_json(system)))
     return ET.ElementTree(root)
 
 

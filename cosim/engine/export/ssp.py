@@ -82,7 +82,9 @@ def ssd_document(system: System, fmu_names: Mapping[str, str] | None = None,
         master["order"] = " ".join(system.order)
     if system.output_interval is not None:
         master["outputInterval"] = repr(float(system.output_interval))
-    ET.SubElement(ours, _q("cosim", "Master"), master)
+    mel = ET.SubElement(ours, _q("cosim", "Master"), master)
+    for pattern in system.record:
+        ET.SubElement(mel, _q("cosim", "Record"), {"variable": pattern})
     if units_used:
         units = ET.SubElement(root, _q("ssd", "Units"))
         for name in sorted(units_used):

@@ -4,7 +4,9 @@ The master (:mod:`cosim.engine.master`) runs a :class:`System`; this package des
 loads, writes, overrides and validates it.  It knows FMI model descriptions
 (read with :func:`fmpy.read_model_description`) but no physics.
 Units: :mod:`.model` (the data), :mod:`.files` (TOML in and out,
-overrides), :mod:`.resolve` (the checks against the FMUs).
+overrides), :mod:`.resolve` (the checks against the FMUs), :mod:`.ssp` and
+:mod:`.osp` (SSP 1.0 and OSP system structures in, through :mod:`.importing`
+and :mod:`.xmlpos`); :func:`load_system` tells the formats apart by content.
 
 TOML format (read with :mod:`tomllib`, written by :func:`dump_system`)::
 
@@ -63,7 +65,9 @@ the TOML key) and collected: :class:`cosim.errors.SystemDescriptionError`
 lists them all at once.
 """
 
-from .files import apply_overrides, dump_system, load_system, parse_scalar
+from .files import apply_overrides, dump_system, load_system, parse_scalar, system_file_kind
+from .osp import load_osp
+from .ssp import load_ssp
 from .model import ALGORITHMS, MULTIPLE_RTOL, Component, Connection, Scalar, System, is_bare_fmu_name, split_name
 from .resolve import (INT32_MAX, INT32_MIN, Resolution, ResolvedConnection, check_port_connection, check_structure,
                       model_description, resolve, unconnected_inputs, validate)
@@ -73,5 +77,5 @@ __all__ = [
     "load_system", "dump_system", "apply_overrides", "parse_scalar",
     "validate", "unconnected_inputs", "resolve", "Resolution", "ResolvedConnection",
     "model_description", "split_name", "check_port_connection", "INT32_MIN", "INT32_MAX",
-    "MULTIPLE_RTOL", "is_bare_fmu_name", "check_structure",
+    "MULTIPLE_RTOL", "is_bare_fmu_name", "check_structure", "system_file_kind", "load_ssp", "load_osp",
 ]

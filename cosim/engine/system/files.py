@@ -1,4 +1,5 @@
-"""The TOML form of a system: :func:`load_system`, :func:`dump_system`, and
+"""The TOML form of a system: :func:`load_system` (which also dispatches SSP and OSP files to their
+importers), :func:`dump_system`, and
 :func:`apply_overrides` (``--set key=value``).
 """
 
@@ -36,12 +37,14 @@ def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = None, *,
                 fmu_dir: Union[str, Path, None] = None) -> System:
-    """Read a system from a TOML file.
+    """Read a system from a TOML file, an SSP archive or an ``OspSystemStructure.xml``.
 
     Parameters
     ----------
     path
-        The TOML file (format in the module docstring).
+        The TOML file (format in the module docstring), an SSP 1.0 archive or ``.ssd``
+        (:mod:`.ssp`) or an ``OspSystemStructure.xml`` (:mod:`.osp`), told apart by their
+        content (:func:`system_file_kind`).
     overrides
         ``{"controller.rho_o_0": 0.8, "system.step": "0.002"}``, applied with
         :func:`apply_overrides` before checking.
@@ -62,10 +65,28 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     """
     path = Path(path)
     where = str(path)
+    kind = system_file_kind(path)
+    if kind in ("ssp", "osp"):
+        from .osp import load_osp
+        from .ssp import load_ssp
+
+        system = (load_ssp if kind == "ssp" else load_osp)(path, overrides)
+        if overrides:
+            system = apply_overrides(system, overrides)
+        problems = check_structure(system)
+        if problems:
+            raise SystemDescriptionError(problems)
+        return system
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise SystemDescriptionError([f"{where}: cannot read the file: {exc.strerror or exc}"]) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SystemDescriptionError([f"{where}: not a system file: not UTF-8 text (byte {exc.start}), not an "
+                                      f"SSP archive (zip), not XML; give a TOML file, an .ssp archive, an .ssd "
+                                      f"or an OspSystemStructure.xml"]) from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -201,6 +222,35 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     if problems:
         raise SystemDescriptionError(problems)
     return system
+
+
+def system_file_kind(path: Union[str, Path]) -> str:
+    """``"ssp"`` (a zip archive, or an XML ``SystemStructureDescription``), ``"osp"`` (an XML
+    ``OspSystemStructure``) or ``"toml"`` (anything else), from the content, not the name: a zip
+    given where TOML is expected is read as what it is."""
+    import re
+    import zipfile
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            return "toml"  # load_system reports it
+        if zipfile.is_zipfile(p):
+            return "ssp"
+        with open(p, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return "toml"
+    text = head.lstrip(b"\xef\xbb\xbf").lstrip()
+    if not text.startswith(b"<"):
+        return "toml"
+    m = re.search(rb"<(?![?!])(?:[A-Za-z_][\w.\-]*:)?([A-Za-z_][\w.\-]*)", re.sub(rb"<!--.*?-->", b"", text, flags=re.S))
+    root = m.group(1).decode() if m else ""
+    if root == "OspSystemStructure":
+        return "osp"
+    if root == "SystemStructureDescription":
+        return "ssp"
+    return "toml"
 
 
 def dump_system(system: System) -> str:
