@@ -1,6 +1,6 @@
 """Command line of the co-simulation: ``python -m cosim`` or ``auv-cosim``.
 
-    python -m cosim run [SCENARIO|FILE.toml] [--stop-time T] [--step H]
+    python -m cosim run [SCENARIO|FILE.toml|FILE.ssp|OspSystemStructure.xml] [--stop-time T] [--step H]
                         [--algorithm jacobi|gauss-seidel] [--set comp.param=value ...]
                         [--out DIR]
     python -m cosim list
@@ -72,9 +72,8 @@ class Progress:
 
 
 def load(args):
-    from .engine.system import apply_overrides
-
-    system = scenarios.load(scenario_path(args.scenario))
+    """The system of ``args.scenario`` (a built-in name, TOML, SSP or OSP file) with the command
+    line's overrides (given to the importer, which needs ``--step`` where a file has none)."""
     over = _parse_sets(getattr(args, "set", None))
     if getattr(args, "stop_time", None) is not None:
         over["system.stop_time"] = args.stop_time
@@ -82,9 +81,7 @@ def load(args):
         over["system.step"] = args.step
     if getattr(args, "algorithm", None):
         over["system.algorithm"] = args.algorithm
-    if over:
-        system = apply_overrides(system, over)
-    return system
+    return scenarios.load(scenario_path(args.scenario), over or None)
 
 
 #: Files ``run`` may write into its output directory (which of them depends on the system).
@@ -350,7 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--home", metavar="DIR", help="root of built FMUs, runs, studies and campaigns (default: $AUV_COSIM_HOME, else artifacts/ in a checkout, else ~/.local/share/auv-ppc-cosim)")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario and write results and figures")
-    r.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML file (default: paper)")
+    r.add_argument("scenario", nargs="?", default="paper",
+                   help="built-in name, TOML file, SSP archive or OspSystemStructure.xml (default: paper)")
     r.add_argument("--stop-time", type=float)
     r.add_argument("--step", type=float)
     r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"))

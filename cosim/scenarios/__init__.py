@@ -27,7 +27,7 @@ def scenario_path(name: str | Path) -> Path:
         Naming the built-in scenarios.
     """
     p = Path(name)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix.lower() in (".toml", ".ssp", ".ssd", ".xml") or p.exists():
         if not p.exists():
             raise FileNotFoundError(f"no such scenario file {p}")
         return p
@@ -35,11 +35,11 @@ def scenario_path(name: str | Path) -> Path:
     if found is not None:
         return found
     raise FileNotFoundError(f"unknown scenario {str(name)!r}; built-in: {', '.join(names())}; "
-                            f"or give a path to a .toml file")
+                            f"or give a path to a .toml, .ssp or OspSystemStructure.xml file")
 
 
 def load(name, overrides=None, *, fmu_dir=None):
-    """Load a built-in scenario or a scenario file as a :class:`cosim.engine.system.System`.
+    """Load a built-in scenario or a scenario file (TOML, SSP, OSP) as a :class:`cosim.engine.system.System`.
 
     Bare model names (``fmu = "AuvPlant"``) resolve in ``fmu_dir``, by default
     the project's FMU directory (:func:`cosim.paths.fmu_dir`), unless the file
@@ -48,7 +48,11 @@ def load(name, overrides=None, *, fmu_dir=None):
     from ..engine.system import load_system
     from ..paths import fmu_dir as default_fmu_dir
 
+    from ..engine.system import system_file_kind
+
     path = scenario_path(name)
+    if fmu_dir is None and system_file_kind(path) != "toml":
+        fmu_dir = default_fmu_dir()  # unused: an SSP or OSP file names its FMUs by path
     if fmu_dir is None:
         import tomllib
 

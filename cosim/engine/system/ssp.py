@@ -359,7 +359,7 @@ class _Reader:
                     continue
                 if t.name != fmi_type(v):
                     pr.add(t, f"connector {ename}.{name} is {t.name}, but the FMU's variable is {v.type}")
-                unit = t.get("unit")
+                unit = t.get("unit") or None
                 fu = variable_unit(v)
                 if unit is not None and fu is not None and not self._same_unit(unit, fu):
                     pr.add(t, f"connector {ename}.{name} has unit {unit!r}, but the FMU's variable has unit "
@@ -467,7 +467,7 @@ class _Reader:
             if val.name != fmi_type(v):
                 pr.add(val, f"parameter {ename}.{full} is given as {val.name}, but the FMU's variable is {v.type}")
                 continue
-            unit, fu = val.get("unit"), variable_unit(v)
+            unit, fu = val.get("unit") or None, variable_unit(v)
             if unit is not None and fu is not None and unit != fu and not (
                     units.get(unit) is not None and units.get(unit) == units.get(fu)):
                 pr.add(val, f"parameter {ename}.{full} is given in {unit!r}, but the FMU's variable is in {fu!r}; "
