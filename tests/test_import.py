@@ -157,8 +157,6 @@ OSP_EDITS = {
                                               'simulator="plant" name="pose.x"/><Signal function="s" name="in"/>'
                                               "</SignalConnection>", 1),
                           "<SignalConnection>", "SignalConnection"),
-    "step size": (lambda t: t.replace('stepSize="0.001"', 'stepSize="0.002"', 1), 'stepSize="0.002"',
-                  "stepSize = 0.002"),
     "initial value of an input": (lambda t: t.replace('<InitialValue variable="m_u">',
                                                       '<InitialValue variable="tau.X">', 1),
                                   '<InitialValue variable="tau.X">', "which has causality input"),
@@ -179,6 +177,32 @@ def test_osp_refuses_what_it_cannot_represent_with_element_and_line(exported, tm
     msg = str(info.value)
     assert what in msg
     assert f"line {_line_of(text, needle)}: <" in msg
+
+
+def test_per_component_steps_are_read_as_component_step(exported, tmp_path):
+    """OSP's simulator stepSize and libcosim's SSP StepSizeHint are the component's own step."""
+    system, _, ssp, osp = exported["paper"]
+    d = tmp_path / "osp"
+    shutil.copytree(osp.parent, d)
+    text = osp.read_text()
+    i = text.index('<Simulator name="disturbance"')
+    text = text[:i] + text[i:].replace('stepSize="0.001"', 'stepSize="0.01"', 1)
+    (d / osp.name).write_text(text)
+    from_osp = load_system(d / osp.name)
+    edited = _ssd_with(ssp, tmp_path, lambda t: re.sub(
+        r'(<ssd:Component name="disturbance"[^>]*>)',
+        r'\1<ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">'
+        r'<osp:StepSizeHint xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations" value="0.01"/>'
+        r'</ssc:Annotation></ssd:Annotations>', t, count=1))
+    from_ssp = load_system(edited)
+    want = {c.name: (0.01 if c.name == "disturbance" else None) for c in system.components}
+    for s in (from_osp, from_ssp):
+        assert {c.name: c.step for c in s.components} == want
+    oracle = run(system.replace(components=[c if c.name != "disturbance" else
+                                            Component(c.name, c.fmu, c.parameters, 0.01)
+                                            for c in system.components])).data
+    assert _bits(run(from_osp).data) == _bits(oracle)
+    assert _bits(run(from_ssp).data) == _bits(oracle)
 
 
 def test_malformed_xml_names_line_and_column(tmp_path):

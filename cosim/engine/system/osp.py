@@ -16,8 +16,8 @@ a round trip loses nothing; without it the algorithm is Jacobi, libcosim's.
 Refused with the element and its line: ``Functions`` (LinearTransformation, Sum, VectorSum) and
 the signal connections to them, another ``Algorithm``, initial values of variables that are not
 parameters (the engine sets only parameters before initialization), groups that mix inputs and
-outputs (bonds), and a simulator ``stepSize`` other than the base step: this engine steps every
-component at the base step.  A ``stepSize`` of 0 or none means the base step, as in libcosim.
+outputs (bonds).  A simulator's ``stepSize`` is its :attr:`Component.step` (an integer multiple of
+the base step, checked with the rest of the system); 0 or none means the base step, as in libcosim.
 """
 
 from __future__ import annotations
@@ -154,16 +154,17 @@ def load_osp(path: Union[str, Path], overrides: Mapping[str, Any] | None = None)
             except ospis.OspError as exc:
                 pr.add(s, f"simulator {sname!r}: its OSP model description cannot be read: {exc}")
         ss = s.get("stepSize")
-        if ss is not None and h is not None:
+        cstep = None
+        if ss is not None:
             try:
                 k = float(ss)
             except ValueError:
                 pr.add(s, f"stepSize = {ss!r} is not a number")
                 k = 0.0
-            if k > 0 and abs(k - h) > MULTIPLE_RTOL * h:
-                pr.unsupported(s, f"simulator {sname!r} with stepSize = {ss} (the base step is {h!r})",
-                               "this engine steps every component at the base step; give stepSize equal to "
-                               "BaseStepSize, or 0")
+            if k > 0 and (h is None or abs(k - h) > MULTIPLE_RTOL * h):
+                cstep = k  # an integer multiple of the base step, checked with the rest of the system
+            elif k < 0:
+                pr.add(s, f"stepSize = {ss} must be >= 0 (0: the base step)")
         params: dict[str, Scalar] = {}
         for c in s.children:
             if c.name != "InitialValues":
@@ -171,7 +172,7 @@ def load_osp(path: Union[str, Path], overrides: Mapping[str, Any] | None = None)
                 continue
             for iv in c.children:
                 _initial_value(iv, sname, vars_, params, pr)
-        components.append(Component(cname, fmu, params))
+        components.append(Component(cname, fmu, params, cstep))
 
     conns: list[Connection] = []
     cel = root.find(q("Connections"))

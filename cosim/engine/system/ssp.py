@@ -7,7 +7,9 @@ type ``application/x-fmu-sharedlibrary`` with its FMU (``source``, relative to t
 description, as the TOML's connections are against theirs), its parameter values (inline
 ``ssd:ParameterValues`` or an ``.ssv`` file named by ``source``, with ``prefix``), the connections
 (both ends' units must agree: by name, or by identical definitions in ``ssd:Units``), and
-``ssd:DefaultExperiment`` (start and stop time).  The step comes from an annotation, in this
+``ssd:DefaultExperiment`` (start and stop time).  A component's own step
+(:attr:`Component.step`) is libcosim's ``osp:StepSizeHint value`` in the component's
+``com.opensimulationplatform`` annotation.  The step comes from an annotation, in this
 order: ours (``org.auv-ppc-cosim``, which also carries the algorithm, order and recording, so that
 our own export round-trips exactly), OSP's ``FixedStepAlgorithm baseStepSize``, OMSimulator's
 ``FixedStepMaster stepSize``; else ``system.step`` must be given as an override (``--step``).
@@ -153,6 +155,7 @@ class _Reader:
         self.units: dict[str, tuple] = {}
         self.settings = None
         self.steps: list[tuple[str, float]] = []
+        self.step_hint: float | None = None
 
     # -- helpers
 
@@ -189,6 +192,15 @@ class _Reader:
                     if e.name == "FixedStepAlgorithm" and e.get("baseStepSize"):
                         self._step(e, "baseStepSize", "OSP's FixedStepAlgorithm")
                 continue
+            if context.startswith("component") and t == "com.opensimulationplatform":
+                hints = [e for e in a.iter() if e.name == "StepSizeHint"]
+                for e in hints:
+                    try:
+                        self.step_hint = float(e.get("value", ""))
+                    except ValueError:
+                        self.problems.add(e, f"value = {e.get('value')!r} is not a number")
+                if hints:
+                    continue
             log.warning("%s: line %d: annotation of type %r on %s is not read by this engine (a tool's "
                         "own data, which SSP lets importers skip)", self.where, a.line, t, context)
 
@@ -300,7 +312,9 @@ class _Reader:
                 pr.unsupported(e, f"component {ename!r} with implementation=\"ModelExchange\"",
                                "use a co-simulation FMU (implementation \"CoSimulation\" or \"any\")")
                 continue
+            self.step_hint = None
             self._skip_or_refuse(e, {"Connectors", "ParameterBindings"}, f"component {ename!r}")
+            cstep = self.step_hint if self.step_hint else None
             src = e.get("source")
             if not src:
                 pr.add(e, f"component {ename!r} has no source (its FMU)")
@@ -320,7 +334,7 @@ class _Reader:
             fmu_vars[cname] = vars_
             connectors[cname] = self._connectors(e, ename, vars_)
             params = self._bindings(e, ename, vars_)
-            components.append(Component(cname, fmu, params))
+            components.append(Component(cname, fmu, params, cstep))
         conns = self._connections(sysel, names, connectors, fmu_vars)
         pr.raise_if_any()
         return self._assemble(root, components, conns, start, stop)
