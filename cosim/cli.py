@@ -199,6 +199,10 @@ def _print_generic(summary: dict) -> None:
     comps = ", ".join(f"{n} ({c.get('model_name', '?')}, FMI {c.get('fmi_version', '?')}): {c['status']}"
                       for n, c in summary["components"].items())
     print(f"  t = {summary['time_reached']:.6g} s of {summary['stop_time']:g} s reached; {comps}")
+    if summary.get("ended"):
+        e = summary["ended"]
+        print(f"  {e['component']} ended the simulation at t = {e['time']:.6g} s (its last successful time); the "
+              f"results are complete up to t = {e['time_reached']:.6g} s")
     print(f"  {len(summary['variables'])} recorded variables ({summary['samples']} samples each): "
           f"minimum, maximum and final value of each in summary.json")
 

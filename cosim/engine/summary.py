@@ -82,8 +82,8 @@ def generic_summary(result: Any, resolution: Any = None, failure: Mapping[str, A
         ``macro_steps``, ``completed``, ``wall_time_s``, ``us_per_macro_step``, ``samples``,
         ``components`` (per component: FMU information, the number of log messages by status, and
         ``status``: ``"ok"``, ``"failed"`` with the failing call, or ``"interrupted"``),
-        ``variables`` (:func:`variable_statistics`), and ``failure``/``interrupted`` when they
-        apply.
+        ``variables`` (:func:`variable_statistics`), and ``failure``, ``interrupted`` or
+        ``ended`` (a component ended the simulation itself) when they apply.
     """
     system = result.system
     if resolution is None:
@@ -107,6 +107,8 @@ def generic_summary(result: Any, resolution: Any = None, failure: Mapping[str, A
             info["failed_status"] = failure.get("status")
         elif result.interrupted is not None:
             info["status"] = "interrupted"
+        elif getattr(result, "ended", None) and result.ended["component"] == c.name:
+            info["status"] = "ended the simulation"
         else:
             info["status"] = "ok" if completed or failure is None else "stopped by another component's failure"
         comps[c.name] = info
@@ -120,6 +122,10 @@ def generic_summary(result: Any, resolution: Any = None, failure: Mapping[str, A
     }
     if failure is not None:
         out["failure"] = dict(failure)
+    if getattr(result, "ended", None):
+        out["ended"] = {**result.ended, "time_reached": float(result.time_reached),
+                        "note": "the component ended the simulation itself (an orderly end); the results are "
+                                "complete up to time_reached"}
     if result.interrupted is not None:
         out["interrupted"] = {"reason": result.interrupted, "time_reached": float(result.time_reached),
                               "macro_steps": int(result.steps)}

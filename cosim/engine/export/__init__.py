@@ -88,6 +88,13 @@ def export_system(system: System, format: str, out_dir: Union[str, Path]) -> lis
         log.warning("%s: the scenario uses Gauss-Seidel; libcosim's fixedStep algorithm is Jacobi (one more step "
                     "of delay in the loop). Its results equal our master's with algorithm = 'jacobi'.",
                     system.location)
+    from ..system import resolve
+
+    v3 = [c.name for c, md in ((c, resolve(system).descriptions.get(c.name)) for c in system.components)
+          if md is not None and md.fmiVersion.startswith("3.")]
+    if v3 and format in ("ssp", "osp"):
+        log.warning("%s: %s %s FMI 3.0; this engine imports the %s file, but libcosim runs FMI 2.0 FMUs only",
+                    system.location, ", ".join(v3), "is" if len(v3) == 1 else "are", format.upper())
     if format == "ssp":
         return [write_ssp(system, out_dir)]
     if format == "osp":

@@ -36,8 +36,40 @@ PARAMETER_SET_MIME = "application/x-ssp-parameter-set"
 #: the GIL holder works.  0 threads: libcosim steps them in the calling thread
 #: (measured here: 4-6x faster than the default pool on 2 cores).
 LIBCOSIM_WORKER_THREADS = 0
+#: The SSP 1.0 / OSP type of each FMI type that has one.  FMI 3.0's Float64 and Int32 are SSP's
+#: Real and Integer; its other widths (Float32, Int8 ... UInt64) and its arrays have none.
 _SSC_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
-              "Enumeration": "Integer"}
+              "Enumeration": "Integer", "Float64": "Real", "Int32": "Integer"}
+
+
+def format_type(v: Any) -> str | None:
+    """The SSP 1.0 / OSP type name of a model variable, or None if the formats have none."""
+    if getattr(v, "dimensions", None):
+        return None
+    return _SSC_TYPES.get(v.type)
+
+
+def unrepresentable(res: Resolution, what: str) -> list[str]:
+    """Why the system cannot be written in ``what`` (SSP 1.0 or OSP): every connection and every
+    scenario parameter whose variable has no type there (an FMI 3.0 array, Float32, Int8 ...
+    UInt64 other than Int32); [] if none."""
+    out = []
+    for rc in res.connections:
+        for comp, v in ((rc.src, rc.src_var), (rc.dst, rc.dst_var)):
+            if format_type(v) is None and what == "SSP 1.0":
+                out.append(f"{res.system.location}: connection {rc}: {comp}.{v.name} is "
+                           f"{'an array of ' if getattr(v, 'dimensions', None) else ''}{v.type}, which {what} "
+                           f"connectors cannot type (they have Real, Integer, Boolean, String)")
+                break
+    for c in res.system.components:
+        for name in c.parameters:
+            v = res.variables[c.name][name]
+            if format_type(v) is None:
+                out.append(f"{res.system.location}: parameter {c.name}.{name} is {v.type}, which {what} values "
+                           f"cannot type (they have Real, Integer, Boolean, String)")
+    return out
+
+
 _BASE_UNIT_KEYS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
@@ -64,12 +96,12 @@ def format_value(value: Any, vtype: str) -> str:
         For a non-finite Real (no XML schema type of the formats here allows it
         as a start value in every tool).
     """
-    if vtype == "Real":
+    if vtype in ("Real", "Float64", "Float32"):
         x = float(value)
         if not math.isfinite(x):
             raise ValueError(f"{value!r} is not a finite Real")
         return repr(x)
-    if vtype in ("Integer", "Enumeration"):
+    if vtype in ("Integer", "Enumeration") or vtype.startswith(("Int", "UInt")):
         return str(int(value))
     if vtype == "Boolean":
         return "true" if bool(value) else "false"

@@ -28,6 +28,8 @@ from typing import Any, Mapping, Union
 
 from ..system import Resolution, ResolvedConnection, System, check_port_connection
 from ..system.importing import MASTER_PI, master_settings_json
+from ..errors import SystemDescriptionError
+from .common import format_type, unrepresentable
 from .common import (OSP_FILE, OSP_NS, _fmu_file_names, _parameters, _resolved, copy_sidecars, format_value,
                      step_nanoseconds)
 
@@ -121,6 +123,9 @@ def osp_document(system: System, fmu_names: Mapping[str, str] | None = None,
         scalar by scalar.
     """
     res = _resolved(system)
+    problems = unrepresentable(res, "OSP")
+    if problems:
+        raise SystemDescriptionError(problems)
     fmu_names = dict(fmu_names or _fmu_file_names(res))
     step = repr(float(system.step))
     # Unqualified tags and a literal xmlns: libcosim looks elements up by their
@@ -144,7 +149,7 @@ def osp_document(system: System, fmu_names: Mapping[str, str] | None = None,
             ivs = ET.SubElement(sim, "InitialValues")
             for v, text in items:
                 iv = ET.SubElement(ivs, "InitialValue", {"variable": v.name})
-                ET.SubElement(iv, "Integer" if v.type == "Enumeration" else v.type, {"value": text})
+                ET.SubElement(iv, format_type(v), {"value": text})
     conns = ET.SubElement(root, "Connections")
     gcs, scalars = group_connections(res) if groups else ([], list(res.connections))
     for rc in scalars:

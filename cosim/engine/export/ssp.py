@@ -10,7 +10,8 @@ from typing import Any, Mapping, Union
 from ..system import System
 from .common import (_BASE_UNIT_KEYS, _SSC_TYPES, FMU_MIME, LIBCOSIM_WORKER_THREADS, NS, PARAMETER_SET_MIME,
                      SSD_FILE, _fmu_file_names, _interface, _parameters, _q, _register_namespaces, _resolved,
-                     sidecars, step_nanoseconds)
+                     format_type, sidecars, step_nanoseconds, unrepresentable)
+from ..errors import SystemDescriptionError
 
 def ssd_document(system: System, fmu_names: Mapping[str, str] | None = None,
                  generation_tool: str = "auv-ppc-cosim (cosim.export)") -> ET.ElementTree:
@@ -32,6 +33,9 @@ def ssd_document(system: System, fmu_names: Mapping[str, str] | None = None,
     """
     _register_namespaces()
     res = _resolved(system)
+    problems = unrepresentable(res, "SSP 1.0")
+    if problems:
+        raise SystemDescriptionError(problems)
     fmu_names = dict(fmu_names or _fmu_file_names(res))
     step = float(system.step)
     root = ET.Element(_q("ssd", "SystemStructureDescription"),
@@ -46,13 +50,15 @@ def ssd_document(system: System, fmu_names: Mapping[str, str] | None = None,
         unit_defs = {u.name: u for u in (md.unitDefinitions or [])}
         conns = ET.SubElement(comp, _q("ssd", "Connectors"))
         for v in _interface(res, c.name):
+            if format_type(v) is None:
+                continue  # no SSP 1.0 type; unrepresentable() refused it if it is connected or set
             ce = ET.SubElement(conns, _q("ssd", "Connector"), {"name": v.name, "kind": v.causality})
             attrs = {}
-            if v.type == "Real" and v.unit:
+            if format_type(v) == "Real" and v.unit:
                 attrs["unit"] = v.unit
                 if v.unit in unit_defs:
                     units_used.setdefault(v.unit, unit_defs[v.unit])
-            ET.SubElement(ce, _q("ssc", _SSC_TYPES.get(v.type, "Real")), attrs)
+            ET.SubElement(ce, _q("ssc", format_type(v)), attrs)
         params = _parameters(res, c.name)
         if params:
             pbs = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
@@ -63,14 +69,18 @@ def ssd_document(system: System, fmu_names: Mapping[str, str] | None = None,
             for v, text in params:
                 pe = ET.SubElement(plist, _q("ssv", "Parameter"), {"name": v.name})
                 attrs = {"value": text}
-                if v.type == "Real" and v.unit and v.unit in units_used:
+                if format_type(v) == "Real" and v.unit and v.unit in units_used:
                     attrs["unit"] = v.unit
-                ET.SubElement(pe, _q("ssv", _SSC_TYPES.get(v.type, "Real")), attrs)
+                ET.SubElement(pe, _q("ssv", format_type(v)), attrs)
     conns_el = ET.SubElement(sysel, _q("ssd", "Connections"))
     for rc in res.connections:
-        ET.SubElement(conns_el, _q("ssd", "Connection"),
-                      {"startElement": rc.src, "startConnector": rc.src_var.name,
-                       "endElement": rc.dst, "endConnector": rc.dst_var.name})
+        attrs = {"startElement": rc.src, "startConnector": rc.src_var.name,
+                 "endElement": rc.dst, "endConnector": rc.dst_var.name}
+        us, ud = rc.src_var.unit, rc.dst_var.unit
+        if us and ud and us != ud:
+            # our master passes values unconverted; SSP would convert units unless told not to
+            attrs["suppressUnitConversion"] = "true"
+        ET.SubElement(conns_el, _q("ssd", "Connection"), attrs)
     # System annotations: OMSimulator's fixed-step master, and our own master's settings.
     anns = ET.SubElement(sysel, _q("ssd", "Annotations"))
     oms = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": "org.openmodelica"})

@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import logging
 import time
-from ctypes import c_double, c_int, c_uint, c_void_p
+from ctypes import byref, c_double, c_int, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Union
 
@@ -68,7 +68,7 @@ from ..system import System, dump_system
 from .. import fmi
 from ..fmi import FmuUnreadable, LoadError, LogSink, extracted_fmu
 from .codegen import generate
-from .execute import Failure, Stopped, drive, interpret
+from .execute import Ended, Failure, Stopped, drive, interpret
 from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .observers import HaltObserver, Observer, Progress, Recorder
 from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order, resolved
@@ -80,6 +80,9 @@ __all__ = ["run", "Result", "CosimError", "execution_order", "initialization_ord
            "Failure", "Stopped", "Observer", "Schedule", "Op", "EXECUTORS"]
 
 log = logging.getLogger(__name__)
+
+#: fmi2StatusKind values (FMI 2.0.4 section 4.2.3).
+_FMI2_LAST_SUCCESSFUL_TIME, _FMI2_TERMINATED = 2, 3
 
 #: Steps between two looks at the wall clock for ``progress``.
 PROGRESS_CHECK_STEPS = 1000
@@ -103,6 +106,7 @@ class Master:
         self.executor = executor
         self.steps_done = 0
         self.interrupted: str | None = None
+        self.ended: dict | None = None
         self.steps_fn = None
         self.recorder: Recorder | None = None
         self.observers: list[Observer] = []
@@ -127,7 +131,7 @@ class Master:
     def load(self) -> None:
         for u in self.plan.units:
             try:
-                u.inst = fmi.Library2(extracted_fmu(u.path), u.md).instantiate(u.name, self.sink)
+                u.inst = fmi.load(u.path, u.md, extracted_fmu(u.path)).instantiate(u.name, self.sink)
             except FmuUnreadable as exc:
                 raise self._fail(u, "load", self.plan.t0, None, str(exc)) from exc
             except LoadError as exc:
@@ -144,6 +148,19 @@ class Master:
         for pname, value in comp.parameters.items():
             v = vars_[pname]
             groups.setdefault(v.type, []).append((v.valueReference, value))
+        if u.inst.version.startswith("3"):
+            for typ, items in groups.items():
+                setter = getattr(u.inst.checked, f"set_{'int64' if typ == 'Enumeration' else typ.lower()}")
+                if typ.startswith("Float"):
+                    values = [float(i[1]) for i in items]
+                elif typ == "Boolean":
+                    values = [bool(i[1]) for i in items]
+                elif typ == "String":
+                    values = [str(i[1]) for i in items]
+                else:
+                    values = [int(i[1]) for i in items]
+                self._checked(u, self.plan.t0, lambda: setter([i[0] for i in items], values))
+            return
         for typ, items in groups.items():
             n = len(items)
             vr = (c_uint * n)(*(i[0] for i in items))
@@ -157,37 +174,46 @@ class Master:
                 call, val = "fmi2SetString", (ctypes.c_char_p * n)(*(str(i[1]).encode("utf-8") for i in items))
             self._call(u, call, self.plan.t0, vr, n, val)
 
+    def _checked(self, u: Unit, t: float, thunk) -> None:
+        """``thunk`` (a raw-level method call of ``u.inst``) at the checked level."""
+        try:
+            u.inst.checked.run(thunk, t)
+        except CosimError as exc:
+            if exc.status is not None and exc.status > 1:
+                u.failed = exc.status
+            raise
+
     def _get(self, u: Unit, bufs: dict, t: float) -> None:
         for b in bufs.values():
-            self._call(u, b.get_name, t, b.vr, b.nv, b.val)
+            self._call(u, b.get_name, t, *b.args)
 
     def _set_inputs(self, u: Unit, t: float) -> None:
         for d, s in u.copies:
             d[...] = s
         for b in u.inp.values():
-            self._call(u, b.set_name, t, b.vr, b.nv, b.val)
+            self._call(u, b.set_name, t, *b.args)
 
     def _get_rec(self, u: Unit, t: float, inputs: bool) -> None:
         for kind, b in u.rec.items():
             pre = u.rec_pre[kind]
-            lo, hi = (pre, b.n) if inputs else (0, pre)
+            lo, hi = (pre, b.nvr) if inputs else (0, pre)
             if hi > lo:
-                vr, nv, val = b.part(lo, hi)
-                self._call(u, b.get_name, t, vr, nv, val)
+                self._call(u, b.get_name, t, *b.part(lo, hi))
 
     def initialize(self) -> None:
         t0, stop = self.plan.t0, float(self.plan.system.stop_time)
         for u in self.plan.units:
-            self._call(u, "fmi2SetupExperiment", t0, 0, 0.0, t0, 1, stop)
+            # FMI 2.0 fmi2SetupExperiment; FMI 3.0 keeps the experiment for fmi3EnterInitializationMode
+            self._checked(u, t0, lambda: u.inst.setup(t0, stop))
             self._set_parameters(u)
         for u in self.plan.units:
-            self._call(u, "fmi2EnterInitializationMode", t0)
+            self._checked(u, t0, u.inst.enter_initialization)
         for name in self.plan.init_order:
             u = self.plan.by_name[name]
             for s in u.sources:
                 self._get(s, s.conn, t0)
             self._set_inputs(u, t0)
-            self._call(u, "fmi2ExitInitializationMode", t0)
+            self._checked(u, t0, u.inst.exit_initialization)
             u.exited = True
         for u in self.plan.units:  # get all ...
             self._get(u, u.conn, t0)
@@ -203,7 +229,7 @@ class Master:
 
     def build_loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
         """The executor of the plan's schedule, and the observers."""
-        bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.plan.units}
+        bindings = {u.name: (u.inst.ptr, getattr(u.inst, "fn", None) or u.inst.functions) for u in self.plan.units}
         self.recorder = Recorder(self.plan, bindings)
         self.observers = [self.recorder, HaltObserver(self.halt)]
         if progress is not None:
@@ -227,11 +253,28 @@ class Master:
         if progress is not None:
             progress(self.plan.t0 + n * self.plan.h, time.perf_counter() - wall0)
 
-    def _stop(self, outcome: Failure | Stopped) -> None:
+    def _stop(self, outcome: Failure | Stopped | Ended) -> None:
         self.steps_done = outcome.step
         if isinstance(outcome, Stopped):
             self.interrupted = outcome.reason
             return
+        if isinstance(outcome, Ended):
+            self.ended = {"component": outcome.component, "time": outcome.time}
+            return
+        u = self.plan.by_name[outcome.component]
+        if outcome.call == "fmi2DoStep" and outcome.status == fmi.DISCARD and not u.inst.errors_logged():
+            # FMI 2.0 section 4.2.3: a discarded step whose FMU reports fmi2Terminated ends the run.
+            # Not after an error was logged: pythonfmu 0.7.0 reports fmi2Terminated after every
+            # discard, also the ones its slaves return on bad input with an error message.
+            flag, last = c_int(0), c_double(float("nan"))
+            if u.inst.call("fmi2GetBooleanStatus", _FMI2_TERMINATED, byref(flag)) == fmi.OK and flag.value:
+                try:
+                    if u.inst.call("fmi2GetRealStatus", _FMI2_LAST_SUCCESSFUL_TIME, byref(last)) != fmi.OK:
+                        last.value = outcome.time
+                except (KeyError, AttributeError):  # an FMU without fmi2GetRealStatus
+                    last.value = outcome.time
+                self.ended = {"component": outcome.component, "time": last.value}
+                return
         raise self._fail(self.plan.by_name[outcome.component], outcome.call, outcome.time, outcome.status,
                          outcome.message)
 
@@ -277,7 +320,7 @@ class Master:
         data = p.recording.rows(rows, p.t0, p.h, p.m)
         messages = {u.name: self.sink.of(u.name) for u in self.plan.units}
         return Result(p.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
-                      interrupted=self.interrupted)
+                      interrupted=self.interrupted, ended=self.ended)
 
 
 def loop_source(system: System) -> str:
@@ -287,7 +330,11 @@ def loop_source(system: System) -> str:
     def inert(*args) -> int:
         return 0
 
-    bindings = {u.name: (c_void_p(0), {n: inert for n in fmi.RAW_NAMES}) for u in plan.units}
+    class _Inert(dict):
+        def __missing__(self, key):
+            return inert
+
+    bindings = {u.name: (c_void_p(0), _Inert()) for u in plan.units}
     return generate(plan, bindings, [Halt()]).source
 
 

@@ -9,10 +9,10 @@ describes both.
 
 from __future__ import annotations
 
-from ctypes import c_double, c_int
+from ctypes import c_double
 from typing import Any, Callable, Mapping, Sequence
 
-from .execute import Failure, Steps, Stopped, get_buffers
+from .execute import Ended, Failure, Steps, Stopped, get_buffers, step_call
 
 __all__ = ["Bindings", "Loop", "generate"]
 
@@ -62,8 +62,9 @@ def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
     name = _Names()
     ns = name.ns
     t0, h = plan.t0, plan.h
-    for nm, obj in (("tv", c_double(t0)), ("yes", c_int(1)), ("t0", t0), ("h", h),
-                    ("Failure", Failure), ("Stopped", Stopped)):
+    tv = c_double(t0)
+    for nm, obj in (("tv", tv), ("t0", t0), ("h", h), ("Failure", Failure), ("Stopped", Stopped),
+                    ("Ended", Ended)):
         ns[nm] = obj
 
     def check(u, call: str) -> str:
@@ -75,8 +76,8 @@ def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
         out = []
         for b in bufs:
             fname = b.get_name if which == "get" else b.set_name
-            out += [f"st = {name(fns[fname], 'F')}({p}, {name(b.vr, 'VR')}, {name(b.nv, 'N')}, {name(b.val, 'V')})",
-                    check(u, fname)]
+            args = ", ".join(name(a, pre) for a, pre in zip(b.args, ("VR", "N", "V", "NV")))
+            out += [f"st = {name(fns[fname], 'F')}({p}, {args})", check(u, fname)]
         return out
 
     def op_lines(op) -> list[str]:
@@ -84,10 +85,15 @@ def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
         if op.call == "set":
             return [f"{name(d, 'D')}[...] = {name(s, 'S')}" for d, s in u.copies] + calls(u, u.inp.values(), "set")
         if op.call == "step":
-            ptr, fns = bindings[u.name]
-            hv = name(c_double(plan.rates[u.name] * h), "H")
-            return [f"st = {name(fns['fmi2DoStep'], 'F')}({name(ptr, 'P')}, tv, {hv}, yes)",
-                    check(u, "fmi2DoStep")]
+            sc = step_call(plan, u, bindings, tv, c_double(plan.rates[u.name] * h))
+            args = ", ".join(name(a, "A") for a in sc.args)
+            lines = [f"st = {name(sc.fn, 'F')}({args})", check(u, sc.name)]
+            if sc.fmi3:  # terminateSimulation: an orderly end; earlyReturn was not allowed: a failure
+                tn, en = name(sc.term, "TERM"), name(sc.early, "EARLY")
+                lines += [f"if {tn}.value: return Ended({u.name!r}, k, {name(sc.last, 'LAST')}.value)",
+                          f"if {en}.value: return Failure({u.name!r}, {sc.name!r}, t0 + k * h, 3, "
+                          f"'returned early although earlyReturnAllowed was false', k)"]
+            return lines
         return calls(u, get_buffers(plan, u), "get")
 
     step = [f"if {name(f, 'FLAG')}.reason: return Stopped(k, {name(f, 'FLAG')}.reason)" for f in flags]

@@ -10,7 +10,7 @@ from ctypes import c_double, c_int
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence, Union
 
-__all__ = ["Failure", "Stopped", "Outcome", "Steps", "interpret", "drive", "get_buffers"]
+__all__ = ["Failure", "Stopped", "Ended", "Outcome", "StepCall", "step_call", "Steps", "interpret", "drive", "get_buffers"]
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,18 @@ class Stopped:
     reason: str
 
 
-Outcome = Union[Failure, Stopped, None]
+@dataclass(frozen=True)
+class Ended:
+    """A component ended the simulation itself in macro-step ``step`` (FMI 3.0
+    ``terminateSimulation``; FMI 2.0 ``fmi2Discard`` with ``fmi2Terminated`` true): an orderly
+    end, the run complete up to ``t0 + step*h``; ``time`` is the FMU's last successful time."""
+
+    component: str
+    step: int
+    time: float
+
+
+Outcome = Union[Failure, Stopped, Ended, None]
 #: ``steps(k0, k1)``: macro-steps ``k0 .. k1 - 1``; None when all were done.
 Steps = Callable[[int, int], Outcome]
 
@@ -51,6 +62,37 @@ def get_buffers(plan, u) -> list:
     return bufs
 
 
+class StepCall:
+    """The ``doStep`` of one unit with its preconverted arguments: ``fmi2DoStep(c, t, h, 1)``, or
+    ``fmi3DoStep(c, t, h, true, &eventHandlingNeeded, &terminateSimulation, &earlyReturn,
+    &lastSuccessfulTime)`` with the flags in :attr:`term`, :attr:`early` and :attr:`last`.
+
+    Instances are created with ``earlyReturnAllowed = false``, so a compliant FMU never returns
+    early; one that does anyway is a failure of its ``fmi3DoStep`` (status 3, see
+    :func:`interpret`), since a fixed-step master cannot continue from inside a step.
+    """
+
+    def __init__(self, fmi3: bool, fn, ptr, tv, hv):
+        from ctypes import byref, c_bool
+
+        self.fmi3 = fmi3
+        self.name = "fmi3DoStep" if fmi3 else "fmi2DoStep"
+        self.fn = fn
+        if fmi3:
+            self.event, self.term, self.early, self.last = c_bool(), c_bool(), c_bool(), c_double()
+            self.args = (ptr, tv, hv, c_bool(True), byref(self.event), byref(self.term), byref(self.early),
+                         byref(self.last))
+        else:
+            self.args = (ptr, tv, hv, c_int(1))
+
+
+def step_call(plan, u, bindings, tv, hv) -> StepCall:
+    """The :class:`StepCall` of unit ``u``."""
+    ptr, fns = bindings[u.name]
+    fmi3 = u.md.fmiVersion.startswith("3.")
+    return StepCall(fmi3, fns["fmi3DoStep" if fmi3 else "fmi2DoStep"], ptr, tv, hv)
+
+
 def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[..., int]]]],
               flags: Sequence[Any] = ()) -> Steps:
     """The plain executor: ``plan.schedule`` read op by op, with the FMI functions of ``bindings``.
@@ -59,8 +101,8 @@ def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[...,
     before every macro-step.
     """
     t0, h = plan.t0, plan.h
-    tv, yes = c_double(t0), c_int(1)
-    hv = {u.name: c_double(plan.rates[u.name] * h) for u in plan.units}
+    tv = c_double(t0)
+    calls = {u.name: step_call(plan, u, bindings, tv, c_double(plan.rates[u.name] * h)) for u in plan.units}
     ops = [(op, plan.by_name[op.unit], bindings[op.unit]) for op in plan.schedule.ops]
     gets = {u.name: get_buffers(plan, u) for u in plan.units}
 
@@ -80,16 +122,22 @@ def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[...,
                     for d, s in u.copies:
                         d[...] = s
                     for b in u.inp.values():
-                        st = fns[b.set_name](ptr, b.vr, b.nv, b.val)
+                        st = fns[b.set_name](ptr, *b.args)
                         if st > 1:
                             return fail(u, b.set_name, k, st)
                 elif op.call == "step":
-                    st = fns["fmi2DoStep"](ptr, tv, hv[u.name], yes)
+                    sc = calls[u.name]
+                    st = sc.fn(*sc.args)
                     if st > 1:
-                        return fail(u, "fmi2DoStep", k, st)
+                        return fail(u, sc.name, k, st)
+                    if sc.fmi3 and (sc.term.value or sc.early.value):
+                        if sc.term.value:
+                            return Ended(u.name, k, sc.last.value)
+                        return Failure(u.name, sc.name, t0 + k * h, 3,
+                                       "returned early although earlyReturnAllowed was false", k)
                 else:
                     for b in gets[u.name]:
-                        st = fns[b.get_name](ptr, b.vr, b.nv, b.val)
+                        st = fns[b.get_name](ptr, *b.args)
                         if st > 1:
                             return fail(u, b.get_name, k, st)
         return None
@@ -115,5 +163,5 @@ def drive(steps: Steps, observers: Sequence[Any], k0: int, k1: int) -> Outcome:
             if k % o.interval == 0:
                 x = o.step_complete(k)
                 if x is not None:
-                    return x if isinstance(x, (Failure, Stopped)) else Stopped(k, str(x))
+                    return x if isinstance(x, (Failure, Stopped, Ended)) else Stopped(k, str(x))
     return None

@@ -74,7 +74,7 @@ class Recorder(Observer):
 
     def step_complete(self, steps: int) -> Failure | None:
         for name, call, f, ptr, b in self.reads:
-            st = f(ptr, b.vr, b.nv, b.val)
+            st = f(ptr, *b.args)
             if st > 1:
                 return Failure(name, call, self.plan.t0 + steps * self.plan.h, st, "", steps)
         r = steps // self.interval

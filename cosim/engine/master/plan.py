@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import ctypes
 import os
-from ctypes import c_double, c_int, c_size_t, c_uint
+from ctypes import (c_bool, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64, c_size_t, c_uint,
+                    c_uint8, c_uint16, c_uint32, c_uint64)
 from pathlib import Path
 from typing import Any, Sequence, Union
 
@@ -32,10 +33,11 @@ import numpy as np
 
 from ..errors import SystemDescriptionError
 from ..system import Resolution, System, resolve
+from ..system.resolve import variable_size
 from .recording import Recording
 from .schedule import BUILDERS
 
-__all__ = ["Plan", "Buffer", "Unit", "execution_order", "initialization_order", "MAX_STEPS",
+__all__ = ["Plan", "Buffer", "Unit", "kind_of", "kind_dtype", "execution_order", "initialization_order", "MAX_STEPS",
            "MAX_RECORD_BYTES", "limits", "resolved"]
 
 #: Default bound on the macro-steps of one run (environment ``COSIM_MAX_STEPS``).
@@ -60,42 +62,71 @@ def limits(max_steps: int | None = None, max_record_bytes: int | None = None) ->
             pick(max_record_bytes, "COSIM_MAX_RECORD_BYTES", MAX_RECORD_BYTES))
 
 
-#: FMI type -> (kind, ctypes type, numpy dtype, get function, set function)
-_KINDS = {
-    "Real": ("R", c_double, np.float64, "fmi2GetReal", "fmi2SetReal"),
-    "Integer": ("I", c_int, np.int32, "fmi2GetInteger", "fmi2SetInteger"),
-    "Enumeration": ("I", c_int, np.int32, "fmi2GetInteger", "fmi2SetInteger"),
-    "Boolean": ("B", c_int, np.int32, "fmi2GetBoolean", "fmi2SetBoolean"),
-}
+#: kind -> (ctypes type, numpy dtype, get function, set function).  FMI 2.0: R, I, B (an
+#: fmi2Boolean is a C int); FMI 3.0: one kind per type (an fmi3Boolean is a C bool, one byte).
 _KIND_INFO = {"R": (c_double, np.float64, "fmi2GetReal", "fmi2SetReal"),
               "I": (c_int, np.int32, "fmi2GetInteger", "fmi2SetInteger"),
               "B": (c_int, np.int32, "fmi2GetBoolean", "fmi2SetBoolean")}
+_FMI3_TYPES = {"Float64": (c_double, np.float64), "Float32": (c_float, np.float32), "Int8": (c_int8, np.int8),
+               "UInt8": (c_uint8, np.uint8), "Int16": (c_int16, np.int16), "UInt16": (c_uint16, np.uint16),
+               "Int32": (c_int32, np.int32), "UInt32": (c_uint32, np.uint32), "Int64": (c_int64, np.int64),
+               "UInt64": (c_uint64, np.uint64), "Boolean": (c_bool, np.bool_)}
+for _t, (_c, _d) in _FMI3_TYPES.items():
+    _KIND_INFO["3" + _t] = (_c, _d, f"fmi3Get{_t}", f"fmi3Set{_t}")
+_FMI2_KINDS = {"Real": "R", "Integer": "I", "Enumeration": "I", "Boolean": "B"}
+
+
+def kind_of(md, v) -> str:
+    """The buffer kind of model variable ``v`` of an FMU with model description ``md``: ``R``,
+    ``I`` or ``B`` in FMI 2.0; ``3<type>`` (``3Float64``, ..., an enumeration as ``3Int64``) in 3.0."""
+    if md.fmiVersion.startswith("3."):
+        return "3" + ("Int64" if v.type == "Enumeration" else v.type)
+    return _FMI2_KINDS[v.type]
+
+
+def kind_dtype(kind: str):
+    """The numpy dtype of a kind's values."""
+    return _KIND_INFO[kind][1]
 
 
 class Buffer:
-    """Value references and values of one FMI get or set call (one type)."""
+    """Value references and values of one FMI get or set call (one kind).
 
-    def __init__(self, kind: str, names: list[str], vrs: list[int], values=None):
+    ``names`` are variables, ``sizes`` their number of scalars (FMI 3.0 arrays; 1 each by
+    default); ``pos[name]`` is the index of a variable's first scalar in ``val``; ``args`` the
+    arguments after the instance: ``(vr, nvr, values)``, and in FMI 3.0 also ``nValues``.
+    """
+
+    def __init__(self, kind: str, names: list[str], vrs: list[int], values=None, sizes: Sequence[int] | None = None):
         ctype, dtype, self.get_name, self.set_name = _KIND_INFO[kind]
-        n = len(vrs)
+        self.sizes = list(sizes) if sizes is not None else [1] * len(vrs)
+        self.offsets = [0]
+        for k in self.sizes:
+            self.offsets.append(self.offsets[-1] + k)
+        n = self.offsets[-1]
         self.kind = kind
+        self.fmi3 = kind.startswith("3")
         self.names = names
+        self.nvr = len(vrs)
         self.n = n
         self.itemsize = ctypes.sizeof(ctype)
-        self.vr = (c_uint * n)(*vrs)
-        self.nv = c_size_t(n)
+        self.vr = (c_uint * self.nvr)(*vrs)
+        self.nv = c_size_t(self.nvr)
         self.val = values if values is not None else (ctype * n)()
         self.view = np.frombuffer(self.val, dtype=dtype, count=n)
         self.bytes = self.view.view(np.uint8)
-        self.pos = {name: i for i, name in enumerate(names)}
+        self.pos = {name: self.offsets[i] for i, name in enumerate(names)}
+        self.nvals = c_size_t(n)
+        self.args = (self.vr, self.nv, self.val, self.nvals) if self.fmi3 else (self.vr, self.nv, self.val)
 
-    def part(self, start: int, stop: int):
-        """(vr, n, values) of entries ``start:stop``, sharing memory."""
+    def part(self, start: int, stop: int) -> tuple:
+        """The call arguments of variables ``start:stop``, sharing memory."""
         cnt = stop - start
+        lo, hi = self.offsets[start], self.offsets[stop]
         ctype = type(self.val)._type_
         vr = (c_uint * cnt).from_buffer(self.vr, start * 4)
-        val = (ctype * cnt).from_buffer(self.val, start * self.itemsize)
-        return vr, c_size_t(cnt), val
+        val = (ctype * (hi - lo)).from_buffer(self.val, lo * self.itemsize)
+        return (vr, c_size_t(cnt), val, c_size_t(hi - lo)) if self.fmi3 else (vr, c_size_t(cnt), val)
 
 
 class Unit:
@@ -264,57 +295,70 @@ class Plan:
         self.schedule = BUILDERS[s.algorithm](self.order, self.rates)
         self._plan_buffers()
         self._plan_record_buffers()
-        self.recording = Recording(res.record, self.units, self.n_rows, _KINDS, bytes_limit, s)
+        self.recording = Recording(res.record, self.units, self.n_rows, self, bytes_limit, s)
+
+    def kind(self, comp: str, v) -> str:
+        """The buffer kind of variable ``v`` of component ``comp`` (:func:`kind_of`)."""
+        return kind_of(self.by_name[comp].md, v)
+
+    def size(self, comp: str, v) -> int:
+        """Scalars of variable ``v`` of component ``comp`` (FMI 3.0 arrays)."""
+        return variable_size(v, self.res.variables[comp])
 
     def _plan_buffers(self) -> None:
         """Per component: the outputs read every step, the inputs set every step and the
         copies between them (none where a destination's inputs are one contiguous
-        block of a source's output buffer: that buffer is passed to the set call)."""
+        block of a source's output buffer of the same kind: that buffer is passed to the set
+        call)."""
         res = self.res
         index = {u.name: {v.name: i for i, v in enumerate(u.md.modelVariables)} for u in self.units}
         conn_vars: dict[tuple[str, str], dict[str, Any]] = {}
         for rc in res.connections:
-            kind = _KINDS[rc.src_var.type][0]
+            kind = self.kind(rc.src, rc.src_var)
             conn_vars.setdefault((rc.src, kind), {})[rc.src_var.name] = rc.src_var
         for (comp, kind), vs in conn_vars.items():
             u = self.by_name[comp]
             names = sorted(vs, key=lambda n: index[comp][n])
-            u.conn[kind] = Buffer(kind, names, [vs[n].valueReference for n in names])
+            u.conn[kind] = Buffer(kind, names, [vs[n].valueReference for n in names],
+                                  sizes=[self.size(comp, vs[n]) for n in names])
         for u in self.units:
             ins = [rc for rc in res.connections if rc.dst == u.name]
             srcs = []
-            for kind in "RIB":
-                items = [rc for rc in ins if _KINDS[rc.dst_var.type][0] == kind]
-                if not items:
-                    continue
+            for kind in sorted({self.kind(u.name, rc.dst_var) for rc in ins}, key=list(_KIND_INFO).index):
+                items = [rc for rc in ins if self.kind(u.name, rc.dst_var) == kind]
                 # grouped by source, in source-buffer order, so copies coalesce into blocks
-                src_pos = {id(rc): (self.by_name[rc.src], self.by_name[rc.src].conn[kind].pos[rc.src_var.name])
-                           for rc in items}
-                items.sort(key=lambda rc: (src_pos[id(rc)][0].index, src_pos[id(rc)][1]))
+                src_at = {}
+                for rc in items:
+                    su = self.by_name[rc.src]
+                    sk = self.kind(rc.src, rc.src_var)
+                    src_at[id(rc)] = (su, sk, su.conn[sk].pos[rc.src_var.name])
+                items.sort(key=lambda rc: (src_at[id(rc)][0].index, src_at[id(rc)][1], src_at[id(rc)][2]))
                 names = [rc.dst_var.name for rc in items]
                 vrs = [rc.dst_var.valueReference for rc in items]
-                src_pos = [src_pos[id(rc)] for rc in items]
-                runs = []  # (dst start, src unit, src start, count)
-                for j, (su, p) in enumerate(src_pos):
-                    if runs and runs[-1][1] is su and runs[-1][2] + runs[-1][3] == p:
-                        runs[-1][3] += 1
+                sizes = [self.size(u.name, rc.dst_var) for rc in items]
+                runs = []  # [dst scalar start, src unit, src kind, src scalar start, count]
+                j = 0
+                for rc, k in zip(items, sizes):
+                    su, sk, p = src_at[id(rc)]
+                    if runs and runs[-1][1] is su and runs[-1][2] == sk and runs[-1][3] + runs[-1][4] == p:
+                        runs[-1][4] += k
                     else:
-                        runs.append([j, su, p, 1])
-                if len(runs) == 1:  # one contiguous block of one source: pass its buffer directly
-                    _, su, p, cnt = runs[0]
-                    sb = su.conn[kind]
+                        runs.append([j, su, sk, p, k])
+                    j += k
+                if len(runs) == 1 and runs[0][2] == kind:  # one block of one source, same storage: share it
+                    _, su, sk, p, cnt = runs[0]
+                    sb = su.conn[sk]
                     ctype = type(sb.val)._type_
                     values = (ctype * cnt).from_buffer(sb.val, p * sb.itemsize)
-                    u.inp[kind] = Buffer(kind, names, vrs, values)
+                    u.inp[kind] = Buffer(kind, names, vrs, values, sizes)
                 else:
-                    buf = u.inp[kind] = Buffer(kind, names, vrs)
-                    for j, su, p, cnt in runs:
-                        u.copies.append((buf.view[j:j + cnt], su.conn[kind].view[p:p + cnt]))
-                for su, _ in src_pos:
+                    buf = u.inp[kind] = Buffer(kind, names, vrs, sizes=sizes)
+                    for j, su, sk, p, cnt in runs:
+                        u.copies.append((buf.view[j:j + cnt], su.conn[sk].view[p:p + cnt]))
+                for su, _, _ in src_at.values():
                     if su not in srcs:
                         srcs.append(su)
             u.sources = srcs
-
 
     def _plan_record_buffers(self) -> None:
         """Per component and kind: the variables read only at recording points
@@ -323,7 +367,7 @@ class Plan:
         index = {u.name: {v.name: i for i, v in enumerate(u.md.modelVariables)} for u in self.units}
         rec_vars: dict[tuple[str, str], list] = {}
         for comp, v in res.record:
-            kind = _KINDS[v.type][0]
+            kind = self.kind(comp, v)
             u = self.by_name[comp]
             if kind in u.conn and v.name in u.conn[kind].pos:
                 continue
@@ -333,5 +377,6 @@ class Plan:
             pre = sorted((v for v in vs if v.causality != "input"), key=lambda v: index[comp][v.name])
             post = sorted((v for v in vs if v.causality == "input"), key=lambda v: index[comp][v.name])
             allv = pre + post
-            u.rec[kind] = Buffer(kind, [v.name for v in allv], [v.valueReference for v in allv])
+            u.rec[kind] = Buffer(kind, [v.name for v in allv], [v.valueReference for v in allv],
+                                 sizes=[self.size(comp, v) for v in allv])
             u.rec_pre[kind] = len(pre)

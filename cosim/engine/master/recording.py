@@ -2,7 +2,8 @@
 ``Recorder`` and libcosim's observers): a preallocated numpy structured array.
 
 Columns: ``time`` [s], then one per recorded ``"component.variable"``
-(float64 Real, int32 Integer/Enumeration, bool Boolean), a row every
+(float64 Real, int32 Integer/Enumeration, bool Boolean; FMI 3.0 types in their
+own width; an FMI 3.0 array as ``"component.variable[i]"``, row-major), a row every
 ``output_interval``.  A recorded input shows the value the FMU holds: at
 ``t0`` the one set after initialization, later the one last set (applied over
 the step that ended there).  The row is filled by byte copies from the
@@ -32,6 +33,13 @@ __all__ = ["Recording", "Result", "RECORD_DTYPE"]
 RECORD_DTYPE = {"R": np.float64, "I": np.int32, "B": np.bool_}
 
 
+def kind_dtype(kind: str):
+    """The column dtype of an FMI 3.0 kind (``3Float32`` -> float32, ``3Boolean`` -> bool)."""
+    from .plan import kind_dtype as dtype
+
+    return dtype(kind)
+
+
 def _gib(n: float) -> str:
     return f"{n / 1024 ** 3:.3g} GiB" if n >= 1024 ** 3 else f"{n / 1024 ** 2:.3g} MiB"
 
@@ -55,18 +63,26 @@ class Recording:
         For the messages.
     """
 
-    def __init__(self, record, units, n_rows: int, kinds, max_bytes: int, system):
+    def __init__(self, record, units, n_rows: int, plan, max_bytes: int, system):
         by_name = {u.name: u for u in units}
         fields = [("time", np.float64)]
         sources = []  # per column: (buffer, pos, kind)
         for comp, v in record:
-            kind = kinds[v.type][0]
+            kind = plan.kind(comp, v)
             u = by_name[comp]
             buf = u.conn[kind] if kind in u.conn and v.name in u.conn[kind].pos else u.rec[kind]
-            fields.append((f"{comp}.{v.name}", RECORD_DTYPE[kind]))
-            sources.append((buf, buf.pos[v.name], kind))
+            dt = RECORD_DTYPE.get(kind) or kind_dtype(kind)
+            size = buf.sizes[buf.names.index(v.name)]
+            if getattr(v, "dimensions", None):  # an FMI 3.0 array: one column per scalar, row-major
+                for i in range(size):
+                    fields.append((f"{comp}.{v.name}[{i}]", dt))
+                    sources.append((buf, buf.pos[v.name] + i, kind))
+            else:
+                fields.append((f"{comp}.{v.name}", dt))
+                sources.append((buf, buf.pos[v.name], kind))
         self.dtype = np.dtype(fields)
-        self.bool_cols = [name for name, dt in fields if dt is np.bool_]
+        # FMI 2.0 Booleans are C ints: staged as int32, converted once at the end (3.0's are one byte)
+        self.bool_cols = [name for (name, _), (_, _, kind) in zip(fields[1:], sources) if kind == "B"]
         row_bytes = self.dtype.itemsize + 4 * len(self.bool_cols)
         need = n_rows * row_bytes
         if need > max_bytes:
@@ -142,6 +158,10 @@ class Result:
         None for a run that went to its stop time or failed; else the reason
         it was stopped early on request (e.g. ``"SIGTERM"``), with
         ``steps`` the macro-steps done.
+    ended
+        None, or ``{"component", "time"}``: that component ended the simulation itself (FMI 3.0
+        ``terminateSimulation``, FMI 2.0 ``fmi2Terminated`` after a discarded step) at its last
+        successful ``time`` [s]; an orderly end, the result complete up to :attr:`time_reached`.
     """
 
     system: Any = field(repr=False)
@@ -153,6 +173,7 @@ class Result:
     timings: dict[str, float] = field(default_factory=dict)
     order: list[str] = field(default_factory=list)
     interrupted: str | None = None
+    ended: dict | None = None
 
     @property
     def real_time_factor(self) -> float:

@@ -109,10 +109,19 @@ def variable_unit(v: Any) -> str | None:
     return u
 
 
+#: The SSP 1.0 / OSP type of the FMI types that have one (FMI 3.0's Float64 and Int32 are Real and
+#: Integer; an enumeration travels as an Integer).
+_FORMAT_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+                 "String": "String", "Float64": "Real", "Int32": "Integer"}
+
+
 def fmi_type(v: Any) -> str:
-    """The FMI type of a model variable, with Enumeration counted as Integer (the formats'
-    Integer connectors and values carry enumerations)."""
-    return "Integer" if v.type == "Enumeration" else v.type
+    """The SSP / OSP type name of a model variable (``Real`` for FMI 3.0 Float64, ``Integer`` for
+    Int32 and enumerations); FMI 3.0 types without one, and arrays, keep their own name, so that
+    they match no SSP or OSP type."""
+    if getattr(v, "dimensions", None):
+        return f"{v.type}[]"
+    return _FORMAT_TYPES.get(v.type, v.type)
 
 
 @dataclass(frozen=True)

@@ -193,7 +193,35 @@ class Resolution:
         return out
 
 
-_TYPES_SUPPORTED = ("Real", "Integer", "Boolean", "Enumeration")
+_TYPES_SUPPORTED = ("Real", "Integer", "Boolean", "Enumeration",
+                    "Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+
+#: FMI 3.0 integer types: (min, max).
+INT_RANGES = {"Int8": (-2 ** 7, 2 ** 7 - 1), "UInt8": (0, 2 ** 8 - 1), "Int16": (-2 ** 15, 2 ** 15 - 1),
+              "UInt16": (0, 2 ** 16 - 1), "Int32": (-2 ** 31, 2 ** 31 - 1), "UInt32": (0, 2 ** 32 - 1),
+              "Int64": (-2 ** 63, 2 ** 63 - 1), "UInt64": (0, 2 ** 64 - 1)}
+#: The type of the other FMI version that holds the same value: a connection between an FMI 2.0
+#: and an FMI 3.0 FMU may join these (the values are converted, not reinterpreted).
+SAME_VALUES = {("Real", "Float64"), ("Float64", "Real"), ("Integer", "Int32"), ("Int32", "Integer")}
+
+
+def variable_size(v, variables: dict[str, Any] | None = None) -> int:
+    """Number of scalars of a model variable: 1, or the product of its FMI 3.0 dimensions (a
+    dimension sized by a structural parameter takes that parameter's start value)."""
+    dims = getattr(v, "dimensions", None) or []
+    n = 1
+    for d in dims:
+        size = getattr(d, "start", None)
+        if size is None and getattr(d, "valueReference", None) is not None and variables:
+            for x in variables.values():
+                if x.valueReference == d.valueReference and x.type in INT_RANGES:
+                    size = x.start
+                    break
+        try:
+            n *= int(size)
+        except (TypeError, ValueError):
+            return 0
+    return n
 
 
 def _bound(var, key: str):
@@ -218,6 +246,17 @@ def _check_parameter(value: Any, var) -> str:
     """
     t = var.type
     shown = _toml_value(value) if _tomlable(value) else repr(value)
+    if getattr(var, "dimensions", None):
+        return f"is an array ({t}); array parameters cannot be set from a system file"
+    if t in INT_RANGES:  # the FMI 3.0 integers (FMI 2.0's is "Integer")
+        if not (isinstance(value, int) and not isinstance(value, bool)):
+            return f"is {t}; expected an integer, not {shown}"
+        lo, hi = INT_RANGES[t]
+        if not lo <= value <= hi:
+            return f"= {value} is outside the range of {t} [{lo}, {hi}]; use a value in that range"
+        return ""
+    if t in ("Float64", "Float32"):
+        t = "Real"
     if t == "Real" and not _is_number(value):
         return f"is Real; expected a number, not {shown}"
     if t in ("Integer", "Enumeration") and not (isinstance(value, int) and not isinstance(value, bool)):
@@ -272,8 +311,8 @@ def resolve(system: System) -> Resolution:
         except Exception as exc:  # FmuUnreadable: one line naming the file and what is wrong
             err.append(f"{loc}: {label} fmu = {str(c.fmu)!r}: {exc}")
             continue
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            err.append(f"{loc}: {label} {p.name} is not an FMI 2.0 co-simulation FMU "
+        if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+            err.append(f"{loc}: {label} {p.name} is not an FMI 2.0 or 3.0 co-simulation FMU "
                        f"(fmiVersion {md.fmiVersion}, co-simulation: {md.coSimulation is not None})")
             continue
         res.fmus[c.name] = p
@@ -407,9 +446,16 @@ def resolve(system: System) -> Resolution:
             err.append(f"{where}{pair}: destination '{rc.dst}.{rc.dst_var.name}' is {_a(rc.dst_var.causality)}; "
                        f"a connection must end at an input")
             ok = False
-        if rc.src_var.type != rc.dst_var.type:
+        if rc.src_var.type != rc.dst_var.type and (rc.src_var.type, rc.dst_var.type) not in SAME_VALUES:
             err.append(f"{where}{pair}: type mismatch: '{rc.src}.{rc.src_var.name}' is {rc.src_var.type}, "
-                       f"'{rc.dst}.{rc.dst_var.name}' is {rc.dst_var.type}")
+                       f"'{rc.dst}.{rc.dst_var.name}' is {rc.dst_var.type}; connect variables of one type")
+            ok = False
+        elif variable_size(rc.src_var, res.variables.get(rc.src)) != variable_size(rc.dst_var,
+                                                                                  res.variables.get(rc.dst)):
+            ns = variable_size(rc.src_var, res.variables.get(rc.src))
+            nd = variable_size(rc.dst_var, res.variables.get(rc.dst))
+            err.append(f"{where}{pair}: shape mismatch: '{rc.src}.{rc.src_var.name}' has {ns} values, "
+                       f"'{rc.dst}.{rc.dst_var.name}' has {nd}")
             ok = False
         elif rc.src_var.type not in _TYPES_SUPPORTED:
             err.append(f"{where}{pair}: {rc.src_var.type} connections are not supported")

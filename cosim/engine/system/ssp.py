@@ -6,7 +6,8 @@ type ``application/x-fmu-sharedlibrary`` with its FMU (``source``, relative to t
 ``resources/`` in an archive), its connectors (kind, type and unit checked against the FMU's model
 description, as the TOML's connections are against theirs), its parameter values (inline
 ``ssd:ParameterValues`` or an ``.ssv`` file named by ``source``, with ``prefix``), the connections
-(both ends' units must agree: by name, or by identical definitions in ``ssd:Units``), and
+(both ends' units must agree: by name, or by identical definitions in ``ssd:Units``; or the
+connection says ``suppressUnitConversion="true"``, and the values pass unconverted), and
 ``ssd:DefaultExperiment`` (start and stop time).  A component's own step
 (:attr:`Component.step`) is libcosim's ``osp:StepSizeHint value`` in the component's
 ``com.opensimulationplatform`` annotation.  The step comes from an annotation, in this
@@ -532,9 +533,13 @@ class _Reader:
                 continue
             (a, an, au), (b, bn, bu) = ends
             if not self._same_unit(au, bu):
-                pr.add(c, f"connects {a}.{an} [{au}] to {b}.{bn} [{bu}]: different units; unit conversions are "
-                          f"not supported; connect connectors of the same unit")
-                continue
+                if c.get("suppressUnitConversion", "false") not in ("true", "1"):
+                    pr.add(c, f"connects {a}.{an} [{au}] to {b}.{bn} [{bu}]: different units; unit conversions are "
+                              f"not supported; connect connectors of the same unit, or set "
+                              f"suppressUnitConversion=\"true\" to pass the values unconverted")
+                    continue
+                log.info("%s: line %d: %s.%s [%s] -> %s.%s [%s] passes values unconverted "
+                         "(suppressUnitConversion)", self.where, c.line, a, an, au, b, bn, bu)
             out.append(Connection(f"{a}.{an}", f"{b}.{bn}"))
         return out
 
