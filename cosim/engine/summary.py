@@ -120,6 +120,8 @@ def generic_summary(result: Any, resolution: Any = None, failure: Mapping[str, A
         "us_per_macro_step": result.wall_time / result.steps * 1e6 if result.steps else None,
         "samples": int(len(data)), "components": comps, "variables": variable_statistics(data),
     }
+    if getattr(result, "iterations", None):
+        out["algebraic_loops"] = list(result.iterations.values())
     if failure is not None:
         out["failure"] = dict(failure)
     if getattr(result, "ended", None):

@@ -92,6 +92,8 @@ def ssd_document(system: System, fmu_names: Mapping[str, str] | None = None,
         master["order"] = " ".join(system.order)
     if system.output_interval is not None:
         master["outputInterval"] = repr(float(system.output_interval))
+    master["tolerance"] = repr(float(system.tolerance))
+    master["maxIterations"] = str(int(system.max_iterations))
     mel = ET.SubElement(ours, _q("cosim", "Master"), master)
     for pattern in system.record:
         ET.SubElement(mel, _q("cosim", "Record"), {"variable": pattern})

@@ -69,6 +69,7 @@ from .. import fmi
 from ..fmi import FmuUnreadable, LoadError, LogSink, extracted_fmu
 from .codegen import generate
 from .execute import Ended, Failure, Stopped, drive, interpret
+from .iterate import LoopIterator
 from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .observers import HaltObserver, Observer, Progress, Recorder
 from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order, resolved
@@ -107,6 +108,7 @@ class Master:
         self.steps_done = 0
         self.interrupted: str | None = None
         self.ended: dict | None = None
+        self.iterators: dict = {}
         self.steps_fn = None
         self.recorder: Recorder | None = None
         self.observers: list[Observer] = []
@@ -208,6 +210,8 @@ class Master:
             self._set_parameters(u)
         for u in self.plan.units:
             self._checked(u, t0, u.inst.enter_initialization)
+        for lp in self.plan.algebraic_loops:
+            self._iterate_initialization(lp, t0)
         for name in self.plan.init_order:
             u = self.plan.by_name[name]
             for s in u.sources:
@@ -227,6 +231,37 @@ class Master:
             if fail is not None:
                 self._stop(fail)
 
+    def _iterate_initialization(self, members: list[str], t0: float) -> None:
+        """``gauss-seidel-iterative``: the loop's fixed point at ``t0``, in initialization mode,
+        where an FMU's outputs follow its inputs without a step (set the inputs of each member
+        in turn from the latest outputs, get its outputs, until nothing changes by more than
+        the tolerance; as :class:`~.iterate.LoopIterator` does within a step)."""
+        import numpy as np
+
+        units = [self.plan.by_name[m] for m in members]
+        views = [b.view for u in units for b in u.conn.values()]
+        prev = [np.array(v, dtype=np.float64) for v in views]
+        tol, change = float(self.plan.system.tolerance), 0.0
+        for u in units:
+            self._get(u, u.conn, t0)
+        for _ in range(int(self.plan.system.max_iterations)):
+            for u in units:
+                for s in u.sources:
+                    if s not in units:
+                        self._get(s, s.conn, t0)
+                self._set_inputs(u, t0)
+                self._get(u, u.conn, t0)
+            change = max((float(np.max(np.abs(v.astype(np.float64) - p) / (1.0 + np.abs(v.astype(np.float64)))))
+                          for v, p in zip(views, prev) if v.size), default=0.0)
+            if change <= tol:
+                return
+            for p, v in zip(prev, views):
+                p[...] = v
+        raise self._fail(units[0], "gauss-seidel-iterative", t0, 3,
+                         f"the algebraic loop {' -> '.join(members)} did not converge in initialization mode in "
+                         f"{self.plan.system.max_iterations} iterations (last change {change:.3g} > tolerance "
+                         f"{tol:g}); raise system.max_iterations or system.tolerance, or break the loop")
+
     def build_loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
         """The executor of the plan's schedule, and the observers."""
         bindings = {u.name: (u.inst.ptr, getattr(u.inst, "fn", None) or u.inst.functions) for u in self.plan.units}
@@ -236,10 +271,13 @@ class Master:
             self.observers.append(Progress(progress, self.plan.t0, self.plan.h, wall0, PROGRESS_CHECK_STEPS,
                                            PROGRESS_INTERVAL))
         flags = [o.flag for o in self.observers if o.flag is not None]
+        funcs = {u.name: u.inst.functions for u in self.plan.units}
+        self.iterators = {name: LoopIterator(self.plan, bindings, members, c_double(self.plan.t0), funcs)
+                          for name, members in self.plan.schedule.loops.items()}
         if self.executor == "generated":
-            self.steps_fn = generate(self.plan, bindings, flags).steps
+            self.steps_fn = generate(self.plan, bindings, flags, self.iterators).steps
         else:
-            self.steps_fn = interpret(self.plan, bindings, flags)
+            self.steps_fn = interpret(self.plan, bindings, flags, self.iterators)
 
     # -- the loop driver
 
@@ -292,6 +330,9 @@ class Master:
         """
         first: CosimError | None = None
         fatal = {u.path for u in self.plan.units if u.failed is not None and u.failed >= 4}
+        for it in self.iterators.values():
+            if not any(self.plan.by_name[m].path in fatal for m in it.members):
+                it.close()
         for u in self.plan.units:
             inst = u.inst
             if inst is None:
@@ -320,7 +361,8 @@ class Master:
         data = p.recording.rows(rows, p.t0, p.h, p.m)
         messages = {u.name: self.sink.of(u.name) for u in self.plan.units}
         return Result(p.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
-                      interrupted=self.interrupted, ended=self.ended)
+                      interrupted=self.interrupted, ended=self.ended,
+                      iterations={n: it.stats() for n, it in self.iterators.items()})
 
 
 def loop_source(system: System) -> str:
@@ -335,7 +377,8 @@ def loop_source(system: System) -> str:
             return inert
 
     bindings = {u.name: (c_void_p(0), _Inert()) for u in plan.units}
-    return generate(plan, bindings, [Halt()]).source
+    iterators = {n: (lambda k: None) for n in plan.schedule.loops}
+    return generate(plan, bindings, [Halt()], iterators).source
 
 
 def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:

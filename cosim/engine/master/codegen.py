@@ -53,7 +53,7 @@ class Loop:
         self.steps, self.source = steps, source
 
 
-def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
+def generate(plan, bindings: Bindings, flags: Sequence[Any] = (), iterators: Mapping[str, Any] | None = None) -> Loop:
     """Generate and compile the executor of ``plan.schedule`` with ``bindings``.
 
     ``flags`` (objects with a ``reason``, e.g. a :class:`~.halt.Halt`) are
@@ -81,6 +81,9 @@ def generate(plan, bindings: Bindings, flags: Sequence[Any] = ()) -> Loop:
         return out
 
     def op_lines(op) -> list[str]:
+        if op.call == "iterate":  # a loop of gauss-seidel-iterative: the LoopIterator, called as is
+            it = name((iterators or {})[op.unit], "IT")
+            return [f"out = {it}(k)", "if out is not None: return out"]
         u = plan.by_name[op.unit]
         if op.call == "set":
             return [f"{name(d, 'D')}[...] = {name(s, 'S')}" for d, s in u.copies] + calls(u, u.inp.values(), "set")

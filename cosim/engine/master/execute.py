@@ -94,16 +94,18 @@ def step_call(plan, u, bindings, tv, hv) -> StepCall:
 
 
 def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[..., int]]]],
-              flags: Sequence[Any] = ()) -> Steps:
+              flags: Sequence[Any] = (), iterators: Mapping[str, Callable[[int], Outcome]] | None = None) -> Steps:
     """The plain executor: ``plan.schedule`` read op by op, with the FMI functions of ``bindings``.
 
     ``flags`` are objects with a ``reason`` (a :class:`~.halt.Halt`), looked at
-    before every macro-step.
+    before every macro-step; ``iterators`` run the ``iterate`` operations
+    (:class:`~.iterate.LoopIterator` by loop name).
     """
     t0, h = plan.t0, plan.h
     tv = c_double(t0)
     calls = {u.name: step_call(plan, u, bindings, tv, c_double(plan.rates[u.name] * h)) for u in plan.units}
-    ops = [(op, plan.by_name[op.unit], bindings[op.unit]) for op in plan.schedule.ops]
+    iterators = iterators or {}
+    ops = [(op, plan.by_name.get(op.unit), bindings.get(op.unit, (None, None))) for op in plan.schedule.ops]
     gets = {u.name: get_buffers(plan, u) for u in plan.units}
 
     def fail(u, call: str, k: int, st: int) -> Failure:
@@ -118,7 +120,12 @@ def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[...,
             for op, u, (ptr, fns) in ops:
                 if not op.due(k):
                     continue
-                if op.call == "set":
+                if op.call == "iterate":
+                    out = iterators[op.unit](k)
+                    if out is not None:
+                        return out
+                    tv.value = t0 + k * h
+                elif op.call == "set":
                     for d, s in u.copies:
                         d[...] = s
                     for b in u.inp.values():

@@ -35,7 +35,7 @@ from ..errors import SystemDescriptionError
 from ..system import Resolution, System, resolve
 from ..system.resolve import variable_size
 from .recording import Recording
-from .schedule import BUILDERS
+from .schedule import BUILDERS, gauss_seidel_iterative
 
 __all__ = ["Plan", "Buffer", "Unit", "kind_of", "kind_dtype", "execution_order", "initialization_order", "MAX_STEPS",
            "MAX_RECORD_BYTES", "limits", "resolved"]
@@ -239,6 +239,53 @@ def _exec_order(res: Resolution) -> tuple[list[str], list[str], list[str]]:
     return _toposort(system.component_names, edges, "Gauss-Seidel order", ft)
 
 
+def algebraic_loops(res: Resolution, order: Sequence[str]) -> list[list[str]]:
+    """The algebraic loops of a system: each set of two or more components (or one connected to
+    itself) joined by a cycle of connections from outputs with direct feedthrough, members in
+    ``order`` (Tarjan's strongly connected components on those connections)."""
+    succ: dict[str, set[str]] = {c: set() for c in res.system.component_names}
+    self_loops = set()
+    for rc in res.connections:
+        if _has_feedthrough(res, rc.src, rc.src_var.name) and rc.dst_var.name in set().union(
+                *res.feedthrough(rc.dst).values()):
+            succ[rc.src].add(rc.dst)
+            if rc.src == rc.dst:
+                self_loops.add(rc.src)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(succ[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1 or comp[0] in self_loops:
+                out.append(comp)
+
+    for v in res.system.component_names:
+        if v not in index:
+            visit(v)
+    pos = {c: i for i, c in enumerate(order)}
+    loops = [sorted(c, key=pos.__getitem__) for c in out]
+    return sorted(loops, key=lambda lp: pos[lp[0]])
+
+
 def initialization_order(system: Union[System, Resolution]) -> list[str]:
     """The order in which components leave initialization mode.
 
@@ -286,16 +333,48 @@ class Plan:
                       for i, c in enumerate(s.components)]
         self.by_name = {u.name: u for u in self.units}
         names = [c.name for c in s.components]
-        self.order, notes, loops = _exec_order(res) if s.algorithm == "gauss-seidel" else (names, [], [])
+        gs = s.algorithm.startswith("gauss-seidel")
+        self.order, notes, loops = _exec_order(res) if gs else (names, [], [])
         self.init_order, inotes, iloops = _init_order(res)
         #: Algebraic loops cut, one message each (the master logs them as warnings).
         self.loops = loops + iloops
         self.warnings = list(res.warnings) + notes + inotes + self.loops
         self.rates = {c.name: s.rate(c) for c in s.components}
-        self.schedule = BUILDERS[s.algorithm](self.order, self.rates)
+        if s.algorithm == "gauss-seidel-iterative":
+            self.algebraic_loops = algebraic_loops(res, self.order)
+            self._check_iterable()
+            # the loops are iterated (in initialization mode too), not cut: what is said of them is that
+            self.warnings = [w for w in self.warnings if w not in loops and w not in iloops]
+            self.loops = []
+            self.warnings += [f"gauss-seidel-iterative: the algebraic loop {' -> '.join(lp)} is iterated to "
+                              f"tolerance {s.tolerance:g} (at most {s.max_iterations} iterations a step)"
+                              for lp in self.algebraic_loops]
+            self.schedule = gauss_seidel_iterative(self.order, self.rates, self.algebraic_loops)
+        else:
+            self.algebraic_loops = []
+            self.schedule = BUILDERS[s.algorithm](self.order, self.rates)
         self._plan_buffers()
         self._plan_record_buffers()
         self.recording = Recording(res.record, self.units, self.n_rows, self, bytes_limit, s)
+
+    def _check_iterable(self) -> None:
+        """Every member of an iterated loop can roll back (canGetAndSetFMUstate) and steps at the
+        system step; else :class:`SystemDescriptionError` naming it."""
+        s = self.system
+        problems = []
+        for lp in self.algebraic_loops:
+            for m in lp:
+                md = self.by_name[m].md
+                if not getattr(md.coSimulation, "canGetAndSetFMUstate", False):
+                    problems.append(f"{s.location}: system.algorithm = 'gauss-seidel-iterative': {m} "
+                                    f"({self.by_name[m].path.name}), in the algebraic loop {' -> '.join(lp)}, does "
+                                    f"not declare canGetAndSetFMUstate, so its steps cannot be repeated; use "
+                                    f"'gauss-seidel' (the loop is then cut), or an FMU that can roll back")
+                if self.rates[m] != 1:
+                    problems.append(f"{s.location}: [components.{m}] step: a member of the iterated algebraic "
+                                    f"loop {' -> '.join(lp)} steps at the system step; remove its step")
+        if problems:
+            raise SystemDescriptionError(problems)
 
     def kind(self, comp: str, v) -> str:
         """The buffer kind of variable ``v`` of component ``comp`` (:func:`kind_of`)."""

@@ -162,6 +162,9 @@ class Result:
         None, or ``{"component", "time"}``: that component ended the simulation itself (FMI 3.0
         ``terminateSimulation``, FMI 2.0 ``fmi2Terminated`` after a discarded step) at its last
         successful ``time`` [s]; an orderly end, the result complete up to :attr:`time_reached`.
+    iterations
+        ``gauss-seidel-iterative``: per algebraic loop, its members, the macro-steps iterated, the
+        iterations in all, their mean and the most in one macro-step.
     """
 
     system: Any = field(repr=False)
@@ -174,6 +177,7 @@ class Result:
     order: list[str] = field(default_factory=list)
     interrupted: str | None = None
     ended: dict | None = None
+    iterations: dict = field(default_factory=dict)
 
     @property
     def real_time_factor(self) -> float:

@@ -6,10 +6,10 @@ and its observers", defines both, with per-component rates).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
-__all__ = ["Op", "Schedule", "jacobi", "gauss_seidel", "BUILDERS", "build"]
+__all__ = ["Op", "Schedule", "jacobi", "gauss_seidel", "gauss_seidel_iterative", "BUILDERS", "build"]
 
 
 @dataclass(frozen=True)
@@ -20,11 +20,13 @@ class Op:
     ----------
     call
         ``"set"`` (copy the connected outputs into its inputs and set them),
-        ``"step"`` (``fmi2DoStep`` over ``[t_n, t_n + every*h]``) or ``"get"``
+        ``"step"`` (``fmi2DoStep`` over ``[t_n, t_n + every*h]``), ``"get"``
         (read its connected outputs, and its recorded variables if it is
-        multi-rate, into the buffers).
+        multi-rate, into the buffers) or ``"iterate"`` (``gauss-seidel-iterative``:
+        set, step and get the members of an algebraic loop until its fixed point,
+        :mod:`.iterate`).
     unit
-        Component name.
+        Component name; for ``"iterate"`` the loop's name, a key of :attr:`Schedule.loops`.
     every
         The component's rate: macro-steps per step of its own.
     phase
@@ -59,6 +61,8 @@ class Schedule:
     algorithm: str
     ops: tuple[Op, ...]
     rates: Mapping[str, int]
+    #: ``gauss-seidel-iterative``: loop name -> its members in stepping order.
+    loops: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def period(self) -> int:
@@ -99,11 +103,28 @@ def gauss_seidel(order: Sequence[str], rates: Mapping[str, int]) -> Schedule:
     return Schedule("gauss-seidel", tuple(ops), dict(rates))
 
 
+def gauss_seidel_iterative(order: Sequence[str], rates: Mapping[str, int],
+                           loops: Sequence[Sequence[str]] = ()) -> Schedule:
+    """Gauss-Seidel in ``order``, but each algebraic loop (its members, a subset of ``order``) is
+    one ``iterate`` operation at the place of its first member."""
+    member_of = {m: f"loop{i}" for i, lp in enumerate(loops) for m in lp}
+    named = {f"loop{i}": tuple(m for m in order if m in set(lp)) for i, lp in enumerate(loops)}
+    ops, placed = [], set()
+    for c in order:
+        lp = member_of.get(c)
+        if lp is None:
+            ops += [_set(c, rates[c]), _step(c, rates[c]), _get(c, rates[c])]
+        elif lp not in placed:
+            placed.add(lp)
+            ops.append(Op("iterate", lp))
+    return Schedule("gauss-seidel-iterative", tuple(ops), dict(rates), named)
+
+
 #: Algorithm name -> builder taking (components, in stepping order for Gauss-Seidel; rates).
 BUILDERS: dict[str, Callable[[Sequence[str], Mapping[str, int]], Schedule]] = {
-    "jacobi": jacobi, "gauss-seidel": gauss_seidel}
+    "jacobi": jacobi, "gauss-seidel": gauss_seidel, "gauss-seidel-iterative": gauss_seidel_iterative}
 
 
 def build(algorithm: str, components: Sequence[str], order: Sequence[str], rates: Mapping[str, int]) -> Schedule:
     """The schedule of ``algorithm``: Jacobi over ``components``, Gauss-Seidel over ``order``."""
-    return BUILDERS[algorithm](order if algorithm == "gauss-seidel" else components, rates)
+    return BUILDERS[algorithm](order if algorithm.startswith("gauss-seidel") else components, rates)

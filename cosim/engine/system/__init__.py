@@ -20,7 +20,9 @@ TOML format (read with :mod:`tomllib`, written by :func:`dump_system`)::
     step = 0.001                  # communication step h [s], > 0
     stop_time = 200.0             # [s]; start_time + an integer multiple of step
     start_time = 0.0              # [s], optional
-    algorithm = "gauss-seidel"    # or "jacobi"
+    algorithm = "gauss-seidel"    # or "jacobi", or "gauss-seidel-iterative" (algebraic loops iterated)
+    tolerance = 1e-10             # gauss-seidel-iterative: |dy| <= tolerance*(1 + |y|) ends the iteration
+    max_iterations = 50           # gauss-seidel-iterative: more in one macro-step fail the run
     order = ["controller", "plant", "disturbance", "reference"]  # optional (Gauss-Seidel)
     fmu_dir = "../artifacts/fmus" # optional; where bare FMU names resolve (relative to this file)
 

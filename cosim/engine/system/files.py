@@ -11,13 +11,14 @@ from pathlib import Path
 from typing import Any, Mapping, Union
 
 from ..errors import SystemDescriptionError
-from .model import Component, Connection, System, is_bare_fmu_name
+from .model import ITERATION_TOLERANCE, MAX_ITERATIONS, Component, Connection, System, is_bare_fmu_name
 from .model import _NAME_RE, _is_number, _suggest, _toml_key, _toml_value, _tomlable
 from .resolve import check_structure
 
 # --------------------------------------------------------------------------- TOML
 
-_SYSTEM_KEYS = {"name", "step", "stop_time", "start_time", "algorithm", "order", "fmu_dir"}
+_SYSTEM_KEYS = {"name", "step", "stop_time", "start_time", "algorithm", "order", "fmu_dir", "tolerance",
+                "max_iterations"}
 _RECORDING_KEYS = {"interval", "variables"}
 _COMPONENT_KEYS = {"fmu", "parameters", "step"}
 _TOP_KEYS = {"connections", "system", "recording", "components"}
@@ -160,6 +161,11 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     stop = number(sys_t, "stop_time", "system", True, 1.0)
     start = number(sys_t, "start_time", "system", False, 0.0)
     algorithm = string(sys_t, "algorithm", "system", "gauss-seidel")
+    tolerance = number(sys_t, "tolerance", "system", False, ITERATION_TOLERANCE)
+    max_iterations = sys_t.get("max_iterations", MAX_ITERATIONS)
+    if not (isinstance(max_iterations, int) and not isinstance(max_iterations, bool)):
+        problems.append(f"{where}: system.max_iterations = {max_iterations!r} must be an integer")
+        max_iterations = MAX_ITERATIONS
     order = str_list(sys_t, "order", "system", None)
     fmu_dir_t = string(sys_t, "fmu_dir", "system", None)
     interval = number(rec_t, "interval", "recording", False, None)
@@ -216,6 +222,7 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
         fdir = None
     system = System(name=name, components=components, connections=conns, step=step, stop_time=stop,
                     start_time=start, algorithm=algorithm, order=order, record=variables,
+                    tolerance=tolerance, max_iterations=max_iterations,
                     output_interval=interval, fmu_dir=fdir, source=where)
     if overrides:
         system = apply_overrides(system, overrides)
@@ -266,6 +273,10 @@ def dump_system(system: System) -> str:
               f"stop_time = {_toml_value(float(system.stop_time))}",
               f"start_time = {_toml_value(float(system.start_time))}",
               f"algorithm = {_toml_value(system.algorithm)}"]
+    if system.algorithm == "gauss-seidel-iterative" or system.tolerance != ITERATION_TOLERANCE \
+            or system.max_iterations != MAX_ITERATIONS:
+        lines += [f"tolerance = {_toml_value(float(system.tolerance))}",
+                  f"max_iterations = {_toml_value(int(system.max_iterations))}"]
     if system.order is not None:
         lines.append(f"order = {_toml_value(list(system.order))}")
     if system.fmu_dir is not None:
@@ -299,6 +310,7 @@ def parse_scalar(text: str) -> Any:
 
 _SYSTEM_FIELDS = {"name": "name", "step": "step", "stop_time": "stop_time", "start_time": "start_time",
                   "algorithm": "algorithm", "order": "order", "fmu_dir": "fmu_dir",
+                  "tolerance": "tolerance", "max_iterations": "max_iterations",
                   "record": "record", "output_interval": "output_interval"}
 _RECORDING_FIELDS = {"interval": "output_interval", "variables": "record"}
 
@@ -377,7 +389,7 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
             problems.append(f"override 'system.{k}': {fields[k]!r} must be a string")
     if problems:
         raise SystemDescriptionError(problems)
-    for k in ("step", "stop_time", "start_time", "output_interval"):
+    for k in ("step", "stop_time", "start_time", "output_interval", "tolerance"):
         if k in fields and _is_number(fields[k]):
             fields[k] = float(fields[k])
     if "fmu_dir" in fields and fields["fmu_dir"] is not None:

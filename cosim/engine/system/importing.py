@@ -133,6 +133,8 @@ class MasterSettings:
     record: tuple[str, ...] | None = None
     output_interval: float | None = None
     step: float | None = None
+    tolerance: float | None = None
+    max_iterations: int | None = None
 
 
 def master_settings_json(system) -> str:
@@ -142,6 +144,8 @@ def master_settings_json(system) -> str:
         d["order"] = list(system.order)
     if system.output_interval is not None:
         d["outputInterval"] = float(system.output_interval)
+    d["tolerance"] = float(system.tolerance)
+    d["maxIterations"] = int(system.max_iterations)
     return json.dumps(d)
 
 
@@ -171,9 +175,12 @@ def _settings(d: dict) -> MasterSettings:
 
     iv = d.get("outputInterval")
     step = d.get("stepSize")
+    tol, its = d.get("tolerance"), d.get("maxIterations")
     return MasterSettings(algorithm=d.get("algorithm"), order=strs("order"), record=strs("record"),
                           output_interval=float(iv) if iv is not None else None,
-                          step=float(step) if step is not None else None)
+                          step=float(step) if step is not None else None,
+                          tolerance=float(tol) if tol is not None else None,
+                          max_iterations=int(its) if its is not None else None)
 
 
 def read_master_element(node: Node, problems: Problems) -> MasterSettings:

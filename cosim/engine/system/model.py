@@ -20,7 +20,13 @@ from ..errors import SystemDescriptionError
 Scalar = Union[float, int, bool, str]
 
 #: Master algorithms; see :mod:`cosim.engine.master.schedule`.
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = ("gauss-seidel", "jacobi", "gauss-seidel-iterative")
+
+#: Defaults of ``gauss-seidel-iterative`` (our choice): the fixed point is accepted when every
+#: connected output of the loop changed by at most ``tolerance * (1 + |y|)`` in the last
+#: iteration; more than ``max_iterations`` iterations in one macro-step fail the run.
+ITERATION_TOLERANCE = 1e-10
+MAX_ITERATIONS = 50
 
 #: Range of the FMI 2.0 Integer type (``fmi2Integer`` is a C ``int``, 32 bits).
 INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
@@ -229,6 +235,11 @@ class System:
     fmu_dir
         Directory where bare FMU names resolve; None: ``$COSIM_FMU_DIR`` or the
         current directory.
+    tolerance, max_iterations
+        ``gauss-seidel-iterative`` only: a loop's fixed point is accepted when no
+        connected output of its components changed by more than
+        ``tolerance * (1 + |y|)`` in an iteration; more than ``max_iterations``
+        iterations in one macro-step fail the run.
     source
         The file the system was loaded from (for messages; not compared).
     """
@@ -244,6 +255,8 @@ class System:
     record: Sequence[str] = ("*",)
     output_interval: float | None = None
     fmu_dir: Path | None = None
+    tolerance: float = ITERATION_TOLERANCE
+    max_iterations: int = MAX_ITERATIONS
     source: str | None = field(default=None, compare=False)
 
     def __post_init__(self):

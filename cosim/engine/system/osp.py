@@ -213,6 +213,10 @@ def load_osp(path: Union[str, Path], overrides: Mapping[str, Any] | None = None)
             kw["record"] = settings.record
         if settings.output_interval is not None:
             kw["output_interval"] = settings.output_interval
+        if settings.tolerance is not None:
+            kw["tolerance"] = settings.tolerance
+        if settings.max_iterations is not None:
+            kw["max_iterations"] = settings.max_iterations
     return System(name=p.stem if p.stem != "OspSystemStructure" else (p.parent.name or p.stem),
                   components=components, connections=conns, step=h if h is not None else 1.0,
                   stop_time=stop if stop is not None else start + 1.0, start_time=start, source=where, **kw)

@@ -78,6 +78,11 @@ def check_structure(system: System) -> list[str]:
                                    + " and ".join(_fmt(c) for c in cands))
             for c in system.components:
                 out += _rate_problems(loc, c, step, stop - start)
+    tol, its = system.tolerance, system.max_iterations
+    if not _is_number(tol) or not math.isfinite(tol) or tol <= 0:
+        out.append(f"{loc}: system.tolerance = {tol!r} must be a number > 0")
+    if not (isinstance(its, int) and not isinstance(its, bool)) or its < 1:
+        out.append(f"{loc}: system.max_iterations = {its!r} must be an integer >= 1")
     if system.algorithm not in ALGORITHMS:
         out.append(f"{loc}: system.algorithm = {system.algorithm!r} is unknown; use one of "
                    + ", ".join(repr(a) for a in ALGORITHMS) + _suggest(str(system.algorithm), ALGORITHMS))

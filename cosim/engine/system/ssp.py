@@ -577,6 +577,10 @@ class _Reader:
                 kw["record"] = s.record
             if s.output_interval is not None:
                 kw["output_interval"] = s.output_interval
+            if s.tolerance is not None:
+                kw["tolerance"] = s.tolerance
+            if s.max_iterations is not None:
+                kw["max_iterations"] = s.max_iterations
         name = root.get("name") or self.ssd.stem
         return System(name=name, components=components, connections=conns, step=step, stop_time=stop,
                       start_time=start, source=self.source, **kw)
