@@ -157,6 +157,8 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> tup
     if result.interrupted:
         extra["interrupted"] = {"reason": result.interrupted, "time_reached": result.time_reached,
                                 "macro_steps": result.steps}
+    if getattr(result, "ended", None):
+        extra["ended"] = {**result.ended, "time_reached": result.time_reached}
     summary = summarize(result.data, cp, controller=cname, wall_time=result.wall_time,
                         steps=result.steps, extra=extra)
     write_json(out / "summary.json", summary)

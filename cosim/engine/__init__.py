@@ -1,12 +1,12 @@
-"""``cosim.engine``: a generic fixed-step FMI 2.0 co-simulation engine.
+"""``cosim.engine``: a generic fixed-step FMI 2.0 and 3.0 co-simulation engine.
 
 It knows FMI, not physics, and imports nothing of the AUV project above it
 (``tests/test_layers.py`` enforces that): the system as data
-(:mod:`.system`: TOML in, TOML out, validated against the FMUs' model
-descriptions), the master (:mod:`.master`: Jacobi or Gauss-Seidel on fmpy,
+(:mod:`.system`: TOML, SSP 1.0 and OSP in, TOML out, validated against the
+FMUs' model descriptions), the master (:mod:`.master`: Jacobi or Gauss-Seidel on fmpy,
 recording into a numpy structured array) and export (:mod:`.export`: SSP,
-OSP, container FMU, a libcosim runner).  It runs anyone's FMI 2.0
-co-simulation FMUs.
+OSP, container FMU, a libcosim runner) and the summary of any run
+(:mod:`.summary`).  It runs anyone's FMI 2.0 and 3.0 co-simulation FMUs.
 """
 
 from .errors import CosimError, LogMessage, SystemDescriptionError

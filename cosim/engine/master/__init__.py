@@ -1,4 +1,4 @@
-"""Fixed-step FMI 2.0 co-simulation master on fmpy's low-level ``FMU2Slave``.
+"""Fixed-step co-simulation master of FMI 2.0 and 3.0 FMUs, through the FMI host layer.
 
 Time is ``t_k = t0 + k*h`` from an integer counter ``k``; ``n = (stop - t0)/h``
 macro-steps are taken.  The master knows FMI, not physics.  Its units:
