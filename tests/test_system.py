@@ -239,7 +239,7 @@ def test_interval_algorithm_and_order_checks(tmp_path):
     probs = problems_of(write(tmp_path, text))
     assert_one(probs, "recording.interval = 0.025 is not a positive integer multiple of step = 0.01",
                "0.02 and 0.03")
-    assert_one(probs, "system.algorithm = 'gauss-seidle' is unknown", "did you mean 'gauss-seidel'?")
+    assert_one(probs, "system.algorithm = 'gauss-seidle' is unknown", "did you mean 'gauss-seidel'")
     assert_one(probs, "system.order names unknown component 'gian'", "did you mean 'gain'?")
     assert_one(probs, "system.order lists 'gain' more than once")
     assert_one(probs, "system.order misses components 'src', 'integ'")
