@@ -7,10 +7,10 @@ import contextlib
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RUN_FILES", "FIGURES", "failure_record", "write_outputs"]
+__all__ = ["RUN_FILES", "FIGURES", "failure_record", "write_outputs", "is_project_system"]
 
-#: Figures a run may write (only those its recording supports).
-FIGURES = ("trajectory.png", "errors.png", "actuators.png")
+#: Figures a run may write (only those its recording supports; outputs.png for anyone's system).
+FIGURES = ("trajectory.png", "errors.png", "actuators.png", "outputs.png")
 #: Files ``run`` writes into its output directory.
 RUN_FILES = ("results.csv", "system.toml", "summary.json") + FIGURES
 
@@ -25,8 +25,51 @@ def failure_record(exc: Any) -> dict:
             "message": str(exc)}
 
 
+def is_project_system(system: Any) -> bool:
+    """True if the system has this project's controller role (:func:`cosim.analysis.roles.roles`):
+    its figures of merit and figures apply; otherwise a run is summarized generically."""
+    from .analysis.roles import roles
+
+    return "controller" in roles(system)
+
+
+def _remove_stale_figures(out: Path) -> None:
+    for name in FIGURES:  # before the new summary lands, so that no reader pairs them
+        with contextlib.suppress(FileNotFoundError):
+            (out / name).unlink()
+
+
+def _generic_outputs(result: Any, system: Any, out: Path, failure: dict | None) -> dict:
+    """summary.json (:func:`cosim.engine.summary.generic_summary`) and outputs.png of a run of
+    anyone's system."""
+    from .analysis.plots import outputs_figure
+    from .analysis.records import versions, write_json
+    from .engine.summary import generic_summary
+    from .engine.system import resolve
+
+    res = resolve(system)
+    summary = generic_summary(result, res, failure)
+    summary["versions"] = versions()
+    _remove_stale_figures(out)
+    drawn = []
+    names = set(result.data.dtype.names or ())
+    outputs = {c: [f"{c}.{v.name}" for v in res.descriptions[c].modelVariables
+                   if v.causality == "output" and f"{c}.{v.name}" in names]
+               for c in system.component_names if c in res.descriptions}
+    summary["figures"] = ["outputs.png"] if len(result.data) > 1 and any(outputs.values()) else []
+    write_json(out / "summary.json", summary)
+    if summary["figures"]:
+        outputs_figure(result.data, out / "outputs.png", outputs, title=f"{system.name}: recorded outputs")
+    return summary
+
+
 def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = None) -> dict:
-    """summary.json and the figures for a (possibly partial, possibly empty) result; the summary.
+    """summary.json and the figures for a (possibly partial, possibly empty) result; the summary,
+    whose ``figures`` lists the figures written.
+
+    A system with this project's roles (:func:`is_project_system`) gets the project's figures
+    of merit and the figures whose columns were recorded; any other system the generic summary
+    and outputs.png (each component's recorded outputs).
 
     The verdicts come from the controller's outputs read after the last step
     (``result.final``), not from the last recorded row.  A figure this run does
@@ -41,6 +84,8 @@ def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = No
     from .analysis.roles import controller_params, roles
 
     out = Path(out)
+    if not is_project_system(system):
+        return _generic_outputs(result, system, out, failure)
     cname, cp = controller_params(system)
     extra = {"scenario": system.name, "algorithm": system.algorithm, "step": system.step,
              "stop_time": system.stop_time, "time_reached": result.time_reached,
@@ -50,16 +95,15 @@ def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = No
     if result.interrupted:
         extra["interrupted"] = {"reason": result.interrupted, "time_reached": result.time_reached,
                                 "macro_steps": result.steps}
+    if getattr(result, "ended", None):
+        extra["ended"] = {**result.ended, "time_reached": result.time_reached}
     final = result.with_final() if hasattr(result, "with_final") else result.data
     summary = summarize(final, cp, controller=cname, wall_time=result.wall_time, steps=result.steps, extra=extra)
     if len(final) != len(result.data):  # the verdicts saw one more row than results.csv holds
         summary["samples"] = len(result.data)
         summary["outputs_read_after_last_step_at"] = float(final["time"][-1])
     drawn: set[str] = set()
-    # stale figures go before the new summary lands, so no reader pairs them
-    for name in FIGURES:
-        with contextlib.suppress(FileNotFoundError):
-            (out / name).unlink()
+    _remove_stale_figures(out)
     write_json(out / "summary.json", summary)
     if len(result.data) > 1:
         names = result.data.dtype.names

@@ -47,10 +47,9 @@ def path_name(what: str, name: Any) -> str:
 
 
 def load_args(args: Any):
-    """The system that ``args`` (``scenario``, ``set``, ``stop_time``, ``step``, ``algorithm``) describe."""
-    from .engine.system import apply_overrides
-
-    system = scenarios.load(scenario_path(args.scenario))
+    """The system that ``args`` (``scenario``: a built-in name, TOML, SSP or OSP file; ``set``,
+    ``stop_time``, ``step``, ``algorithm``) describe; the overrides go to the importer, which
+    needs ``--step`` where a file has none."""
     over: dict[str, Any] = parse_sets(getattr(args, "set", None))
     if getattr(args, "stop_time", None) is not None:
         over["system.stop_time"] = args.stop_time
@@ -58,9 +57,7 @@ def load_args(args: Any):
         over["system.step"] = args.step
     if getattr(args, "algorithm", None):
         over["system.algorithm"] = args.algorithm
-    if over:
-        system = apply_overrides(system, over)
-    return system
+    return scenarios.load(scenario_path(args.scenario), over or None)
 
 
 class Interrupted(KeyboardInterrupt):

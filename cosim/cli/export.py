@@ -15,7 +15,7 @@ def add_arguments(e: argparse.ArgumentParser) -> None:
     e.add_argument("scenario")
     e.add_argument("--format", choices=("ssp", "osp", "container"), required=True)
     e.add_argument("--out", required=True)
-    e.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"))
+    e.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "gauss-seidel-iterative"))
     e.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE", help="override a parameter (repeatable)")
 
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..build import paths
-from ..outputs import RUN_FILES, failure_record, write_outputs
+from ..outputs import RUN_FILES, failure_record, is_project_system, write_outputs
 from ..usage import load_args, path_name
 
 HELP = "run a scenario and write results and figures"
@@ -37,10 +37,11 @@ class Progress:
 
 def add_arguments(r: argparse.ArgumentParser) -> None:
     """Options of ``run``."""
-    r.add_argument("scenario", nargs="?", default="paper", help="built-in name or TOML file (default: paper)")
+    r.add_argument("scenario", nargs="?", default="paper",
+                   help="built-in name, TOML file, SSP archive or OspSystemStructure.xml (default: paper)")
     r.add_argument("--stop-time", type=float)
     r.add_argument("--step", type=float)
-    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"))
+    r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "gauss-seidel-iterative"))
     r.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE", help="override a parameter (repeatable)")
     r.add_argument("--out", help="output directory (default: <home>/runs/<name>)")
 
@@ -49,6 +50,7 @@ def main(args: argparse.Namespace) -> int:
     """Run the scenario; 0 done, 1 failed run, 130/143 interrupted."""
     from ..build import ensure_built
     from ..engine.io import DirectoryLock, check_writable
+    from ..analysis.roles import roles
     from ..engine.master import EXIT_STATUS, CosimError, Halt, run, stop_on_signals
 
     system = load_args(args)
@@ -67,32 +69,59 @@ def main(args: argparse.Namespace) -> int:
     # a second run to the same directory is refused, and an interrupt while
     # the files are written lets them finish (they are renamed into place).
     with DirectoryLock(out, f"cosim run {system.name}"), stop_on_signals(halt):
-        ensure_built()
+        if any(c.is_bare for c in system.components) or roles(system):  # the project's FMUs
+            ensure_built()
         try:
             result = run(system, out_dir=out, progress=bar, halt=halt, finished=finish)
         except CosimError as exc:
             bar.close()
             print(f"cosim: run failed: {exc}", file=sys.stderr)
             if exc.result is not None:
-                write_outputs(exc.result, system, out, failure=failure_record(exc))
-                print(f"cosim: the {len(exc.result.data)} rows recorded up to the failure, and summary.json "
-                      f"with the failure, are in {out}", file=sys.stderr)
+                s = write_outputs(exc.result, system, out, failure=failure_record(exc))
+                print(f"cosim: the {len(exc.result.data)} rows recorded up to the failure are in {out}; "
+                      f"{written_line(out, s)} (summary.json with the failure)", file=sys.stderr)
             return 1
         summary = written.get("summary") or write_outputs(result, system, out)
     if result.interrupted:
         print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s; the "
               f"{len(result.data)} rows recorded so far are in {out} (summary.json marks the run as "
-              f"interrupted)", file=sys.stderr)
+              f"interrupted); {written_line(out, summary)}", file=sys.stderr)
         return EXIT_STATUS.get(result.interrupted, 1)
-    ss = summary.get("steady_state", {})
-    peaks = ", ".join(f"{k}: {v['peak_abs_xi']:.3f}" for k, v in summary["funnel"].items())
+    us = result.wall_time / result.steps * 1e6 if result.steps else 0.0
+    rtf = result.steps * system.step / result.wall_time if result.wall_time > 0 else 0.0
     print(f"{system.name}: {result.steps} steps of {system.step:g} s ({system.algorithm}) in "
-          f"{result.wall_time:.1f} s, {summary.get('real_time_factor', 0):.1f}x real time, "
-          f"{summary.get('us_per_macro_step', 0):.1f} us per macro-step")
-    print(f"  funnel held: {summary['funnel_held']} (violations: {summary['violations']}); peak |xi|: {peaks}")
-    if "e_d_min" in ss:
-        print(f"  steady state (t >= {ss['from_time']:.1f} s): e_d in [{ss['e_d_min']:.4f}, {ss['e_d_max']:.4f}] m, "
-              f"max|e_o| = {ss['abs_e_o_max']:.2e}, max|e_t| = {ss['abs_e_t_max']:.2e}; "
-              f"paper specs met: {ss['meets_paper_specs']}")
-    print(f"  written: {out}/results.csv, summary.json, " + ", ".join(summary.get("figures", [])))
+          f"{result.wall_time:.1f} s, {rtf:.1f}x real time, {us:.1f} us per macro-step")
+    if not is_project_system(system):
+        _print_generic(summary)
+    else:
+        ss = summary.get("steady_state", {})
+        if summary.get("funnel"):
+            peaks = ", ".join(f"{k}: {v['peak_abs_xi']:.3f}" for k, v in summary["funnel"].items())
+            print(f"  funnel held: {summary['funnel_held']} (violations: {summary['violations']}); "
+                  f"peak |xi|: {peaks}")
+        if "e_d_min" in ss:
+            print(f"  steady state (t >= {ss['from_time']:.1f} s): e_d in [{ss['e_d_min']:.4f}, "
+                  f"{ss['e_d_max']:.4f}] m, max|e_o| = {ss['abs_e_o_max']:.2e}, max|e_t| = "
+                  f"{ss['abs_e_t_max']:.2e}; paper specs met: {ss['meets_paper_specs']}")
+    print(f"  {written_line(out, summary)}")
     return 0
+
+
+def written_line(out: Path, summary: dict) -> str:
+    """``written: DIR/results.csv, system.toml, summary.json, <the figures written>``."""
+    from ..engine.master import OUTPUT_FILES
+
+    names = list(OUTPUT_FILES) + ["summary.json"] + list(summary.get("figures", []))
+    return f"written: {out}/{names[0]}, " + ", ".join(names[1:])
+
+
+def _print_generic(summary: dict) -> None:
+    comps = ", ".join(f"{n} ({c.get('model_name', '?')}, FMI {c.get('fmi_version', '?')}): {c['status']}"
+                      for n, c in summary["components"].items())
+    print(f"  t = {summary['time_reached']:.6g} s of {summary['stop_time']:g} s reached; {comps}")
+    if summary.get("ended"):
+        e = summary["ended"]
+        print(f"  {e['component']} ended the simulation at t = {e['time']:.6g} s (its last successful time); the "
+              f"results are complete up to t = {e['time_reached']:.6g} s")
+    print(f"  {len(summary['variables'])} recorded variables ({summary['samples']} samples each): "
+          f"minimum, maximum and final value of each in summary.json")

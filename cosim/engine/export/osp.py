@@ -27,6 +27,9 @@ from pathlib import Path
 from typing import Any, Mapping, Union
 
 from ..system import Resolution, ResolvedConnection, System, check_port_connection
+from ..system.importing import MASTER_PI, master_settings_json
+from ..errors import SystemDescriptionError
+from .common import format_type, unrepresentable
 from .common import (OSP_FILE, OSP_NS, _fmu_file_names, _parameters, _resolved, copy_sidecars, format_value,
                      step_nanoseconds)
 
@@ -120,6 +123,9 @@ def osp_document(system: System, fmu_names: Mapping[str, str] | None = None,
         scalar by scalar.
     """
     res = _resolved(system)
+    problems = unrepresentable(res, "OSP")
+    if problems:
+        raise SystemDescriptionError(problems)
     fmu_names = dict(fmu_names or _fmu_file_names(res))
     step = repr(float(system.step))
     # Unqualified tags and a literal xmlns: libcosim looks elements up by their
@@ -143,7 +149,7 @@ def osp_document(system: System, fmu_names: Mapping[str, str] | None = None,
             ivs = ET.SubElement(sim, "InitialValues")
             for v, text in items:
                 iv = ET.SubElement(ivs, "InitialValue", {"variable": v.name})
-                ET.SubElement(iv, "Integer" if v.type == "Enumeration" else v.type, {"value": text})
+                ET.SubElement(iv, format_type(v), {"value": text})
     conns = ET.SubElement(root, "Connections")
     gcs, scalars = group_connections(res) if groups else ([], list(res.connections))
     for rc in scalars:
@@ -155,6 +161,9 @@ def osp_document(system: System, fmu_names: Mapping[str, str] | None = None,
         ET.SubElement(vg, "VariableGroup", {"simulator": gc.src, "name": gc.src_group})
         ET.SubElement(vg, "VariableGroup", {"simulator": gc.dst, "name": gc.dst_group})
     ET.indent(root)
+    # What the OSP format cannot say (our master's algorithm, order and recording), for our own
+    # importer (cosim.engine.system.osp); a processing instruction, which libcosim skips.
+    root.insert(0, ET.ProcessingInstruction(MASTER_PI, master_settings_json(system)))
     return ET.ElementTree(root)
 
 

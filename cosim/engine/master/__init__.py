@@ -1,4 +1,4 @@
-"""Fixed-step FMI 2.0 co-simulation master on fmpy's low-level ``FMU2Slave``.
+"""Fixed-step co-simulation master of FMI 2.0 and 3.0 FMUs, through the FMI host layer.
 
 Time is ``t_k = t0 + k*h`` from an integer counter ``k``; ``n = (stop - t0)/h``
 macro-steps are taken.  The master knows FMI, not physics.  Its units:
@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import logging
 import time
-from ctypes import c_double, c_int, c_uint, c_void_p
+from ctypes import byref, c_double, c_int, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Union
 
@@ -69,7 +69,8 @@ from ..io import DirectoryLock, check_writable, write_text
 from ..system import System, dump_system
 from .. import fmi
 from .codegen import generate
-from .execute import Failure, Stopped, interpret
+from .execute import Ended, Failure, Stopped, interpret
+from .iterate import LoopIterator
 from ..fmi import FmuUnreadable, LoadError, LogSink, extracted_fmu
 from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .observers import HaltObserver, Observer, Progress, Recorder
@@ -82,6 +83,9 @@ __all__ = ["run", "Result", "CosimError", "execution_order", "initialization_ord
            "Failure", "Stopped", "Observer", "Schedule", "Op", "EXECUTORS"]
 
 log = logging.getLogger(__name__)
+
+#: fmi2StatusKind values (FMI 2.0.4 section 4.2.3).
+_FMI2_LAST_SUCCESSFUL_TIME, _FMI2_TERMINATED = 2, 3
 
 #: Steps between two looks at the wall clock for ``progress``.
 PROGRESS_CHECK_STEPS = 1000
@@ -109,6 +113,8 @@ class Master:
         self.recorder: Recorder | None = None
         self.observers: list[Observer] = []
         self.final: np.ndarray | None = None
+        self.ended: dict | None = None
+        self.iterators: dict = {}
 
     # -- FMI helpers (initialization and teardown; not the hot loop)
 
@@ -130,7 +136,7 @@ class Master:
     def load(self) -> None:
         for u in self.plan.units:
             try:
-                u.inst = fmi.Library2(extracted_fmu(u.path), u.md).instantiate(u.name, self.sink)
+                u.inst = fmi.load(u.path, u.md, extracted_fmu(u.path)).instantiate(u.name, self.sink)
             except FmuUnreadable as exc:
                 raise self._fail(u, "load", self.plan.t0, None, str(exc)) from exc
             except LoadError as exc:
@@ -153,6 +159,19 @@ class Master:
         for pname, value in comp.parameters.items():
             v = vars_[pname]
             groups.setdefault(v.type, []).append((v.valueReference, value))
+        if u.inst.version.startswith("3"):
+            for typ, items in groups.items():
+                setter = getattr(u.inst.checked, f"set_{'int64' if typ == 'Enumeration' else typ.lower()}")
+                if typ.startswith("Float"):
+                    values = [float(i[1]) for i in items]
+                elif typ == "Boolean":
+                    values = [bool(i[1]) for i in items]
+                elif typ == "String":
+                    values = [str(i[1]) for i in items]
+                else:
+                    values = [int(i[1]) for i in items]
+                self._checked(u, self.plan.t0, lambda: setter([i[0] for i in items], values))
+            return
         for typ, items in groups.items():
             n = len(items)
             vr = (c_uint * n)(*(i[0] for i in items))
@@ -166,37 +185,48 @@ class Master:
                 call, val = "fmi2SetString", (ctypes.c_char_p * n)(*(str(i[1]).encode("utf-8") for i in items))
             self._call(u, call, self.plan.t0, vr, n, val)
 
+    def _checked(self, u: Unit, t: float, thunk) -> None:
+        """``thunk`` (a raw-level method call of ``u.inst``) at the checked level."""
+        try:
+            u.inst.checked.run(thunk, t)
+        except CosimError as exc:
+            if exc.status is not None and exc.status > 1:
+                u.failed = exc.status
+            raise
+
     def _get(self, u: Unit, bufs: dict, t: float) -> None:
         for b in bufs.values():
-            self._call(u, b.get_name, t, b.vr, b.nv, b.val)
+            self._call(u, b.get_name, t, *b.args)
 
     def _set_inputs(self, u: Unit, t: float) -> None:
         for d, s in u.copies:
             d[...] = s
         for b in u.inp.values():
-            self._call(u, b.set_name, t, b.vr, b.nv, b.val)
+            self._call(u, b.set_name, t, *b.args)
 
     def _get_rec(self, u: Unit, t: float, inputs: bool) -> None:
         for kind, b in u.rec.items():
             pre = u.rec_pre[kind]
-            lo, hi = (pre, b.n) if inputs else (0, pre)
+            lo, hi = (pre, b.nvr) if inputs else (0, pre)
             if hi > lo:
-                vr, nv, val = b.part(lo, hi)
-                self._call(u, b.get_name, t, vr, nv, val)
+                self._call(u, b.get_name, t, *b.part(lo, hi))
 
     def initialize(self) -> None:
         t0, stop = self.plan.t0, float(self.plan.system.stop_time)
         for u in self.plan.units:
-            self._call(u, "fmi2SetupExperiment", t0, 0, 0.0, t0, 1, stop)
+            # FMI 2.0 fmi2SetupExperiment; FMI 3.0 keeps the experiment for fmi3EnterInitializationMode
+            self._checked(u, t0, lambda: u.inst.setup(t0, stop))
             self._set_parameters(u)
         for u in self.plan.units:
-            self._call(u, "fmi2EnterInitializationMode", t0)
+            self._checked(u, t0, u.inst.enter_initialization)
+        for lp in self.plan.algebraic_loops:
+            self._iterate_initialization(lp, t0)
         for name in self.plan.init_order:
             u = self.plan.by_name[name]
             for s in u.sources:
                 self._get(s, s.conn, t0)
             self._set_inputs(u, t0)
-            self._call(u, "fmi2ExitInitializationMode", t0)
+            self._checked(u, t0, u.inst.exit_initialization)
             u.exited = True
         for u in self.plan.units:  # get all ...
             self._get(u, u.conn, t0)
@@ -210,18 +240,52 @@ class Master:
             if fail is not None:
                 self._stop(fail)
 
+    def _iterate_initialization(self, members: list[str], t0: float) -> None:
+        """``gauss-seidel-iterative``: the loop's fixed point at ``t0``, in initialization mode,
+        where an FMU's outputs follow its inputs without a step (set the inputs of each member
+        in turn from the latest outputs, get its outputs, until nothing changes by more than
+        the tolerance; as :class:`~.iterate.LoopIterator` does within a step)."""
+        import numpy as np
+
+        units = [self.plan.by_name[m] for m in members]
+        views = [b.view for u in units for b in u.conn.values()]
+        prev = [np.array(v, dtype=np.float64) for v in views]
+        tol, change = float(self.plan.system.tolerance), 0.0
+        for u in units:
+            self._get(u, u.conn, t0)
+        for _ in range(int(self.plan.system.max_iterations)):
+            for u in units:
+                for s in u.sources:
+                    if s not in units:
+                        self._get(s, s.conn, t0)
+                self._set_inputs(u, t0)
+                self._get(u, u.conn, t0)
+            change = max((float(np.max(np.abs(v.astype(np.float64) - p) / (1.0 + np.abs(v.astype(np.float64)))))
+                          for v, p in zip(views, prev) if v.size), default=0.0)
+            if change <= tol:
+                return
+            for p, v in zip(prev, views):
+                p[...] = v
+        raise self._fail(units[0], "gauss-seidel-iterative", t0, 3,
+                         f"the algebraic loop {' -> '.join(members)} did not converge in initialization mode in "
+                         f"{self.plan.system.max_iterations} iterations (last change {change:.3g} > tolerance "
+                         f"{tol:g}); raise system.max_iterations or system.tolerance, or break the loop")
+
     def build_loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
         """The executor of the plan's schedule, and the observers."""
-        bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.plan.units}
+        bindings = {u.name: (u.inst.ptr, getattr(u.inst, "fn", None) or u.inst.functions) for u in self.plan.units}
         self.recorder = Recorder(self.plan, bindings)
         self.observers = [self.recorder, HaltObserver(self.halt)]
         if progress is not None:
             self.observers.append(Progress(progress, self.plan.t0, self.plan.h, wall0, PROGRESS_CHECK_STEPS,
                                            PROGRESS_INTERVAL))
+        funcs = {u.name: u.inst.functions for u in self.plan.units}
+        self.iterators = {name: LoopIterator(self.plan, bindings, members, c_double(self.plan.t0), funcs)
+                          for name, members in self.plan.schedule.loops.items()}
         if self.executor == "generated":
-            self.run_fn = generate(self.plan, bindings, self.observers).run
+            self.run_fn = generate(self.plan, bindings, self.observers, self.iterators).run
         else:
-            self.run_fn = interpret(self.plan, bindings, self.observers)
+            self.run_fn = interpret(self.plan, bindings, self.observers, self.iterators)
 
     # -- the loop driver
 
@@ -259,11 +323,28 @@ class Master:
         row["time"] = t
         self.final = row
 
-    def _stop(self, outcome: Failure | Stopped) -> None:
+    def _stop(self, outcome: Failure | Stopped | Ended) -> None:
         self.steps_done = outcome.step
         if isinstance(outcome, Stopped):
             self.interrupted = outcome.reason
             return
+        if isinstance(outcome, Ended):
+            self.ended = {"component": outcome.component, "time": outcome.time}
+            return
+        u = self.plan.by_name[outcome.component]
+        if outcome.call == "fmi2DoStep" and outcome.status == fmi.DISCARD and not u.inst.errors_logged():
+            # FMI 2.0 section 4.2.3: a discarded step whose FMU reports fmi2Terminated ends the run.
+            # Not after an error was logged: pythonfmu 0.7.0 reports fmi2Terminated after every
+            # discard, also the ones its slaves return on bad input with an error message.
+            flag, last = c_int(0), c_double(float("nan"))
+            if u.inst.call("fmi2GetBooleanStatus", _FMI2_TERMINATED, byref(flag)) == fmi.OK and flag.value:
+                try:
+                    if u.inst.call("fmi2GetRealStatus", _FMI2_LAST_SUCCESSFUL_TIME, byref(last)) != fmi.OK:
+                        last.value = outcome.time
+                except (KeyError, AttributeError):  # an FMU without fmi2GetRealStatus
+                    last.value = outcome.time
+                self.ended = {"component": outcome.component, "time": last.value}
+                return
         raise self._fail(self.plan.by_name[outcome.component], outcome.call, outcome.time, outcome.status,
                          outcome.message)
 
@@ -281,6 +362,9 @@ class Master:
         """
         first: CosimError | None = None
         fatal = {u.path for u in self.plan.units if u.failed is not None and u.failed >= 4}
+        for it in self.iterators.values():
+            if not any(self.plan.by_name[m].path in fatal for m in it.members):
+                it.close()
         for u in self.plan.units:
             inst = u.inst
             if inst is None:
@@ -309,7 +393,8 @@ class Master:
         data = p.recording.rows(rows, p.t0, p.h, p.m)
         messages = {u.name: self.sink.of(u.name) for u in self.plan.units}
         return Result(p.system, data, wall, self.steps_done, messages, p.warnings, timings, list(p.order),
-                      interrupted=self.interrupted, final=self.final)
+                      interrupted=self.interrupted, final=self.final, ended=self.ended,
+                      iterations={n: it.stats() for n, it in self.iterators.items()})
 
 
 def loop_source(system: System) -> str:
@@ -319,8 +404,13 @@ def loop_source(system: System) -> str:
     def inert(*args) -> int:
         return 0
 
-    bindings = {u.name: (c_void_p(0), {n: inert for n in fmi.RAW_NAMES}) for u in plan.units}
-    return generate(plan, bindings, [Recorder(plan, bindings), HaltObserver(Halt())]).source
+    class _Inert(dict):
+        def __missing__(self, key):
+            return inert
+
+    bindings = {u.name: (c_void_p(0), _Inert()) for u in plan.units}
+    iterators = {n: (lambda k: None) for n in plan.schedule.loops}
+    return generate(plan, bindings, [Recorder(plan, bindings), HaltObserver(Halt())], iterators).source
 
 
 def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:

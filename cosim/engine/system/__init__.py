@@ -4,7 +4,9 @@ The master (:mod:`cosim.engine.master`) runs a :class:`System`; this package des
 loads, writes, overrides and validates it.  It knows FMI model descriptions
 (read with :func:`fmpy.read_model_description`) but no physics.
 Units: :mod:`.model` (the data), :mod:`.files` (TOML in and out,
-overrides), :mod:`.resolve` (the checks against the FMUs).
+overrides), :mod:`.resolve` (the checks against the FMUs), :mod:`.ssp` and
+:mod:`.osp` (SSP 1.0 and OSP system structures in, through :mod:`.importing`
+and :mod:`.xmlpos`); :func:`load_system` tells the formats apart by content.
 
 TOML format (read with :mod:`tomllib`, written by :func:`dump_system`)::
 
@@ -18,7 +20,9 @@ TOML format (read with :mod:`tomllib`, written by :func:`dump_system`)::
     step = 0.001                  # communication step h [s], > 0
     stop_time = 200.0             # [s]; start_time + an integer multiple of step
     start_time = 0.0              # [s], optional
-    algorithm = "gauss-seidel"    # or "jacobi"
+    algorithm = "gauss-seidel"    # or "jacobi", or "gauss-seidel-iterative" (algebraic loops iterated)
+    tolerance = 1e-10             # gauss-seidel-iterative: |dy| <= tolerance*(1 + |y|) ends the iteration
+    max_iterations = 50           # gauss-seidel-iterative: more in one macro-step fail the run
     order = ["controller", "plant", "disturbance", "reference"]  # optional (Gauss-Seidel)
     fmu_dir = "../artifacts/fmus" # optional; where bare FMU names resolve (relative to this file)
 
@@ -64,7 +68,9 @@ the TOML key) and collected: :class:`cosim.engine.errors.SystemDescriptionError`
 lists them all at once.
 """
 
-from .files import apply_overrides, dump_system, load_system, parse_scalar
+from .files import apply_overrides, dump_system, load_system, parse_scalar, system_file_kind
+from .osp import load_osp
+from .ssp import load_ssp
 from .model import ALGORITHMS, MULTIPLE_RTOL, Component, Connection, Scalar, System, is_bare_fmu_name, split_name
 from .resolve import (INT32_MAX, INT32_MIN, Resolution, ResolvedConnection, check_port_connection, check_structure,
                       model_description, resolve, unconnected_inputs, validate)
@@ -74,5 +80,5 @@ __all__ = [
     "load_system", "dump_system", "apply_overrides", "parse_scalar",
     "validate", "unconnected_inputs", "resolve", "Resolution", "ResolvedConnection",
     "model_description", "split_name", "check_port_connection", "INT32_MIN", "INT32_MAX",
-    "MULTIPLE_RTOL", "is_bare_fmu_name", "check_structure",
+    "MULTIPLE_RTOL", "is_bare_fmu_name", "check_structure", "system_file_kind", "load_ssp", "load_osp",
 ]

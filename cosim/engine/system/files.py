@@ -1,4 +1,5 @@
-"""The TOML form of a system: :func:`load_system`, :func:`dump_system`, and
+"""The TOML form of a system: :func:`load_system` (which also dispatches SSP and OSP files to their
+importers), :func:`dump_system`, and
 :func:`apply_overrides` (``--set key=value``).
 """
 
@@ -12,13 +13,14 @@ from typing import Any, Mapping, Union
 from ..errors import SystemDescriptionError
 from ..names import name_problem
 from ..tomlio import TomlError, read_toml
-from .model import Component, Connection, System, is_bare_fmu_name
+from .model import ITERATION_TOLERANCE, MAX_ITERATIONS, Component, Connection, System, is_bare_fmu_name
 from .model import _NAME_RE, _is_number, _suggest, _toml_key, _toml_value, _tomlable
 from .resolve import check_structure
 
 # --------------------------------------------------------------------------- TOML
 
-_SYSTEM_KEYS = {"name", "step", "stop_time", "start_time", "algorithm", "order", "fmu_dir"}
+_SYSTEM_KEYS = {"name", "step", "stop_time", "start_time", "algorithm", "order", "fmu_dir", "tolerance",
+                "max_iterations"}
 _RECORDING_KEYS = {"interval", "variables"}
 _COMPONENT_KEYS = {"fmu", "parameters", "step"}
 _TOP_KEYS = {"connections", "system", "recording", "components"}
@@ -38,12 +40,14 @@ def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = None, *,
                 fmu_dir: Union[str, Path, None] = None) -> System:
-    """Read a system from a TOML file.
+    """Read a system from a TOML file, an SSP archive or an ``OspSystemStructure.xml``.
 
     Parameters
     ----------
     path
-        The TOML file (format in the module docstring).
+        The TOML file (format in the module docstring), an SSP 1.0 archive or ``.ssd``
+        (:mod:`.ssp`) or an ``OspSystemStructure.xml`` (:mod:`.osp`), told apart by their
+        content (:func:`system_file_kind`).
     overrides
         ``{"controller.rho_o_0": 0.8, "system.step": "0.002"}``, applied with
         :func:`apply_overrides` before checking.
@@ -64,6 +68,18 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     """
     path = Path(path)
     where = str(path)
+    kind = system_file_kind(path)
+    if kind in ("ssp", "osp"):
+        from .osp import load_osp
+        from .ssp import load_ssp
+
+        system = (load_ssp if kind == "ssp" else load_osp)(path, overrides)
+        if overrides:
+            system = apply_overrides(system, overrides)
+        problems = check_structure(system)
+        if problems:
+            raise SystemDescriptionError(problems)
+        return system
     try:
         doc = read_toml(path, "system description")
     except TomlError as exc:
@@ -137,6 +153,11 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     stop = number(sys_t, "stop_time", "system", True, 1.0)
     start = number(sys_t, "start_time", "system", False, 0.0)
     algorithm = string(sys_t, "algorithm", "system", "gauss-seidel")
+    tolerance = number(sys_t, "tolerance", "system", False, ITERATION_TOLERANCE)
+    max_iterations = sys_t.get("max_iterations", MAX_ITERATIONS)
+    if not (isinstance(max_iterations, int) and not isinstance(max_iterations, bool)):
+        problems.append(f"{where}: system.max_iterations = {max_iterations!r} must be an integer")
+        max_iterations = MAX_ITERATIONS
     order = str_list(sys_t, "order", "system", None)
     fmu_dir_t = string(sys_t, "fmu_dir", "system", None)
     interval = number(rec_t, "interval", "recording", False, None)
@@ -193,6 +214,7 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
         fdir = None
     system = System(name=name, components=components, connections=conns, step=step, stop_time=stop,
                     start_time=start, algorithm=algorithm, order=order, record=variables,
+                    tolerance=tolerance, max_iterations=max_iterations,
                     output_interval=interval, fmu_dir=fdir, source=where)
     if overrides:
         system = apply_overrides(system, overrides)
@@ -200,6 +222,35 @@ def load_system(path: Union[str, Path], overrides: Mapping[str, Any] | None = No
     if problems:
         raise SystemDescriptionError(problems)
     return system
+
+
+def system_file_kind(path: Union[str, Path]) -> str:
+    """``"ssp"`` (a zip archive, or an XML ``SystemStructureDescription``), ``"osp"`` (an XML
+    ``OspSystemStructure``) or ``"toml"`` (anything else), from the content, not the name: a zip
+    given where TOML is expected is read as what it is."""
+    import re
+    import zipfile
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            return "toml"  # load_system reports it
+        if zipfile.is_zipfile(p):
+            return "ssp"
+        with open(p, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return "toml"
+    text = head.lstrip(b"\xef\xbb\xbf").lstrip()
+    if not text.startswith(b"<"):
+        return "toml"
+    m = re.search(rb"<(?![?!])(?:[A-Za-z_][\w.\-]*:)?([A-Za-z_][\w.\-]*)", re.sub(rb"<!--.*?-->", b"", text, flags=re.S))
+    root = m.group(1).decode() if m else ""
+    if root == "OspSystemStructure":
+        return "osp"
+    if root == "SystemStructureDescription":
+        return "ssp"
+    return "toml"
 
 
 def dump_system(system: System) -> str:
@@ -214,6 +265,10 @@ def dump_system(system: System) -> str:
               f"stop_time = {_toml_value(float(system.stop_time))}",
               f"start_time = {_toml_value(float(system.start_time))}",
               f"algorithm = {_toml_value(system.algorithm)}"]
+    if system.algorithm == "gauss-seidel-iterative" or system.tolerance != ITERATION_TOLERANCE \
+            or system.max_iterations != MAX_ITERATIONS:
+        lines += [f"tolerance = {_toml_value(float(system.tolerance))}",
+                  f"max_iterations = {_toml_value(int(system.max_iterations))}"]
     if system.order is not None:
         lines.append(f"order = {_toml_value(list(system.order))}")
     if system.fmu_dir is not None:
@@ -247,6 +302,7 @@ def parse_scalar(text: str) -> Any:
 
 _SYSTEM_FIELDS = {"name": "name", "step": "step", "stop_time": "stop_time", "start_time": "start_time",
                   "algorithm": "algorithm", "order": "order", "fmu_dir": "fmu_dir",
+                  "tolerance": "tolerance", "max_iterations": "max_iterations",
                   "record": "record", "output_interval": "output_interval"}
 _RECORDING_FIELDS = {"interval": "output_interval", "variables": "record"}
 
@@ -332,7 +388,7 @@ def apply_overrides(system: System, overrides: Mapping[str, Any]) -> System:
         problems.append(f"override 'system.name': {fields['name']!r} {name_problem(fields['name'])}")
     if problems:
         raise SystemDescriptionError(problems)
-    for k in ("step", "stop_time", "start_time", "output_interval"):
+    for k in ("step", "stop_time", "start_time", "output_interval", "tolerance"):
         if k in fields and _is_number(fields[k]):
             fields[k] = float(fields[k])
     if "fmu_dir" in fields and fields["fmu_dir"] is not None:
