@@ -97,7 +97,7 @@ def test_a_zip_where_toml_is_expected_is_read_as_what_it_is(exported, tmp_path):
         load_system(junk)
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b"\x00\xff\xfe binary")
-    with pytest.raises(SystemDescriptionError, match="not UTF-8 text"):
+    with pytest.raises(SystemDescriptionError, match="not UTF-8"):
         load_system(binary)
 
 

@@ -129,3 +129,19 @@ def test_the_cli_is_a_package_of_subcommands():
 def test_no_lower_layer_imports_the_cli(path):
     bad = [(line, mod) for line, mod in _imports(path) if mod == "cosim.cli" or mod.startswith("cosim.cli.")]
     assert not bad, f"{path}: imports the command line {bad}; shared pieces belong in cosim.usage or cosim.outputs"
+
+
+#: Modules longer than this must say in their docstring why they are one module.
+LONG = 650
+
+
+@pytest.mark.parametrize("path", sorted(COSIM.rglob("*.py")) + sorted((COSIM.parent / "fmu_sources").rglob("*.py")),
+                         ids=lambda p: str(p.relative_to(COSIM.parent)))
+def test_no_long_module_without_a_stated_reason(path):
+    text = path.read_text(encoding="utf-8")
+    n = text.count("\n")
+    if n <= LONG:
+        return
+    doc = ast.get_docstring(ast.parse(text)) or ""
+    assert "Why one module" in doc, (f"{path}: {n} lines and no 'Why one module ...' in its docstring; split it "
+                                     f"where its concerns part, or state the reason")

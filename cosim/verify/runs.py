@@ -1,6 +1,9 @@
 """Verification, part 1: configuration, one run, the reference, comparisons, the step-limit search.
 
 See :mod:`cosim.verify` for the studies and their equations.
+
+Why one module of over 600 lines: the run configuration, the reference and the step-limit
+search share one set of run records; each function is small and separate.
 """
 
 from __future__ import annotations

@@ -3,7 +3,11 @@ ever leaves a callback (pythonfmu 0.7.0 turns one into fmi2Fatal and frees the s
 next call crashes); a refused call is logged as fmi2Error during that call, and the fast paths of
 the stepping loop (set, doStep, get) cost a few comparisons and one slice each.  The policy per
 callback is the docstring of :class:`AuvFmuBase`; the README section "Errors and FMI status policy"
-gives the messages."""
+gives the messages.
+
+Why one module of over 600 lines: the call sequence is one state machine, and most of its
+length is the per-callback policy table in the docstring of :class:`AuvFmuBase`.
+"""
 
 from __future__ import annotations
 

@@ -19,6 +19,9 @@ Conventions of every body:
 - an illegal call is *refused* when it returns fmi2Discard, fmi2Error or
   fmi2Fatal and the process survives (a later ``fmi2FreeInstance`` too); the
   note says when the status is not the one the standard names.
+
+Why one module of over 600 lines: every check that runs the FMU shares the baseline run and
+its conventions above; each check is one small function, so splitting would only scatter them.
 """
 
 from __future__ import annotations

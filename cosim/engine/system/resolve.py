@@ -10,130 +10,14 @@ import fnmatch
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Union
+from typing import Any, Mapping, Union
 
 from .. import ospis
-from .model import ALGORITHMS, INT32_MAX, INT32_MIN, MULTIPLE_RTOL, System, split_name
-from ..names import name_problem
-from .model import _GLOB_CHARS, _NAME_RE, _is_number, _suggest, _toml_value, _tomlable
+from .model import INT32_MAX, INT32_MIN, System, split_name
+from .model import _GLOB_CHARS, _is_number, _suggest, _toml_value, _tomlable
 
-# --------------------------------------------------------------------------- checks
+from .structure import check_structure  # noqa: F401  (re-exported)
 
-
-def _fmt(x: float) -> str:
-    return f"{x:.12g}"
-
-
-def check_structure(system: System) -> list[str]:
-    """Problems that need no FMU: names, step, stop time, interval, algorithm, order.
-
-    Returns
-    -------
-    list of str
-        One message per problem, each starting with ``system.location``.
-    """
-    loc = system.location
-    out: list[str] = []
-    names = [c.name for c in system.components]
-    if not names:
-        out.append(f"{loc}: the system has no components")
-    seen: set[str] = set()
-    problem = name_problem(system.name)
-    if problem:
-        out.append(f"{loc}: system.name = {system.name!r} {problem}")
-    for c in system.components:
-        if not isinstance(c.name, str) or not _NAME_RE.match(c.name):
-            out.append(f"{loc}: [components.{c.name}] component names must be plain names without dots")
-        if c.name in seen:
-            out.append(f"{loc}: [components.{c.name}] defined twice")
-        seen.add(c.name)
-    step, start, stop = system.step, system.start_time, system.stop_time
-    ok_times = True
-    for key, v in (("step", step), ("start_time", start), ("stop_time", stop)):
-        if not _is_number(v) or not math.isfinite(v):
-            out.append(f"{loc}: system.{key} = {v!r} must be a finite number")
-            ok_times = False
-    if ok_times:
-        if step <= 0:
-            out.append(f"{loc}: system.step = {_fmt(step)} must be > 0")
-        elif stop <= start:
-            out.append(f"{loc}: system.stop_time = {_fmt(stop)} must be > start_time = {_fmt(start)}")
-        else:
-            n = (stop - start) / step
-            k = round(n)
-            if abs(k * step - (stop - start)) > MULTIPLE_RTOL * (stop - start) or k < 1:
-                lo, hi = math.floor(n), math.ceil(n)
-                cands = [start + j * step for j in (lo, hi) if j >= 1]
-                out.append(f"{loc}: system.stop_time = {_fmt(stop)} is not start_time + an integer multiple of "
-                           f"step = {_fmt(step)} ({n:.6f} steps); nearest valid stop times: "
-                           + " and ".join(_fmt(c) for c in cands))
-            iv = system.output_interval
-            if iv is not None:
-                if not _is_number(iv) or not math.isfinite(iv) or iv <= 0:
-                    out.append(f"{loc}: recording.interval = {iv!r} must be a number > 0")
-                else:
-                    m = iv / step
-                    mk = round(m)
-                    if mk < 1 or abs(mk * step - iv) > MULTIPLE_RTOL * iv:
-                        lo, hi = max(1, math.floor(m)), max(1, math.ceil(m))
-                        cands = sorted({lo * step, hi * step})
-                        out.append(f"{loc}: recording.interval = {_fmt(iv)} is not a positive integer multiple of "
-                                   f"step = {_fmt(step)}; nearest valid intervals: "
-                                   + " and ".join(_fmt(c) for c in cands))
-            for c in system.components:
-                out += _rate_problems(loc, c, step, stop - start)
-    tol, its = system.tolerance, system.max_iterations
-    if not _is_number(tol) or not math.isfinite(tol) or tol <= 0:
-        out.append(f"{loc}: system.tolerance = {tol!r} must be a number > 0")
-    if not (isinstance(its, int) and not isinstance(its, bool)) or its < 1:
-        out.append(f"{loc}: system.max_iterations = {its!r} must be an integer >= 1")
-    if system.algorithm not in ALGORITHMS:
-        out.append(f"{loc}: system.algorithm = {system.algorithm!r} is unknown; use one of "
-                   + ", ".join(repr(a) for a in ALGORITHMS) + _suggest(str(system.algorithm), ALGORITHMS))
-    if system.order is not None:
-        order = list(system.order)
-        for o in order:
-            if o not in names:
-                out.append(f"{loc}: system.order names unknown component {o!r}{_suggest(str(o), names)}")
-        dup = sorted({o for o in order if order.count(o) > 1})
-        if dup:
-            out.append(f"{loc}: system.order lists " + ", ".join(repr(d) for d in dup) + " more than once")
-        missing = [n for n in names if n not in order]
-        if missing:
-            out.append(f"{loc}: system.order misses component" + ("s " if len(missing) > 1 else " ")
-                       + ", ".join(repr(m) for m in missing) + " (list every component once)")
-    for i, c in enumerate(system.connections):
-        p = c.syntax_problem()
-        if p:
-            out.append(f"{loc}: connections[{i}] {str(c)!r}: {p}")
-    if not isinstance(system.record, tuple) or not all(isinstance(r, str) for r in system.record):
-        out.append(f"{loc}: recording.variables must be a list of strings")
-    return out
-
-
-def _rate_problems(loc: str, c, step: float, span: float) -> list[str]:
-    """A component ``step``: a positive integer multiple of the system step that divides the run."""
-    cs = c.step
-    if cs is None:
-        return []
-    label = f"[components.{c.name}] step"
-    if not _is_number(cs) or not math.isfinite(cs) or cs <= 0:
-        return [f"{loc}: {label} = {cs!r} must be a number > 0 (an integer multiple of system.step)"]
-    m = cs / step
-    k = round(m)
-    if k < 1 or abs(k * step - cs) > MULTIPLE_RTOL * cs:
-        cands = sorted({max(1, math.floor(m)) * step, max(1, math.ceil(m)) * step})
-        return [f"{loc}: {label} = {_fmt(cs)} is not a positive integer multiple of system.step = {_fmt(step)}; "
-                "nearest valid steps: " + " and ".join(_fmt(x) for x in cands)]
-    n = round(span / step)
-    if n % k:
-        return [f"{loc}: {label} = {_fmt(cs)} ({k} system steps) does not divide stop_time - start_time = "
-                f"{_fmt(span)} ({n} steps); make the run a multiple of {_fmt(cs)} s, e.g. stop_time = "
-                f"start_time + {_fmt((n // k + 1) * k * step)}"]
-    return []
-
-
-# --------------------------------------------------------------------------- model descriptions
 
 def model_description(path: Union[str, Path]):
     """The model description of an FMU (:func:`cosim.engine.fmi.read_description`: the archive
@@ -299,12 +183,21 @@ def resolve(system: System) -> Resolution:
     plus the checks of :func:`check_structure`.
     """
     res = Resolution(system)
+    res.errors.extend(check_structure(system))
+    _read_models(res)
+    _check_parameters(res)
+    driven = _connect(res)
+    _check_unconnected(res, driven)
+    _select_recording(res)
+    return res
+
+
+
+def _read_models(res: Resolution) -> None:
+    """Pass 1: read each FMU's model description and its OSP ports (cached)."""
+    system = res.system
     loc = system.location
     err, warn = res.errors, res.warnings
-    err.extend(check_structure(system))
-    names = system.component_names
-
-    # model descriptions
     for c in system.components:
         p = system.resolve_fmu(c)
         label = f"[components.{c.name}]"
@@ -338,7 +231,12 @@ def resolve(system: System) -> Resolution:
                 res.port_problems[c.name] = str(exc)
                 warn.append(f"{loc}: {label} its ports cannot be used: {exc}")
 
-    # parameters
+
+def _check_parameters(res: Resolution) -> None:
+    """Pass 2: every parameter value names a settable parameter and fits its type and range."""
+    system = res.system
+    loc = system.location
+    err = res.errors
     for c in system.components:
         vars_ = res.variables.get(c.name)
         if vars_ is None:
@@ -362,7 +260,12 @@ def resolve(system: System) -> Resolution:
             if p:
                 err.append(f"{loc}: {label} {pname}: '{c.name}.{pname}' {p}")
 
-    # connections
+
+def _connect(res: Resolution) -> dict:
+    """Pass 3: expand wildcard and port connections and check each pair; returns the inputs driven."""
+    system = res.system
+    loc, names = system.location, system.component_names
+    err, warn = res.errors, res.warnings
     def lookup(i: int, text: str, side: str, full: str):
         comp, var = split_name(full)
         if comp not in names:
@@ -481,8 +384,14 @@ def resolve(system: System) -> Resolution:
             res.connections.append(rc)
         elif key not in driven:
             driven[key] = rc
+    return driven
 
-    # unconnected inputs
+
+def _check_unconnected(res: Resolution, driven: Mapping) -> None:
+    """Pass 4: an unconnected input needs a start value."""
+    system = res.system
+    loc = system.location
+    err, warn = res.errors, res.warnings
     for c in system.components:
         md = res.descriptions.get(c.name)
         if md is None:
@@ -498,7 +407,12 @@ def resolve(system: System) -> Resolution:
                                        f"it keeps its start value {v.start}")
     warn.extend(res.unconnected)
 
-    # recording
+
+def _select_recording(res: Resolution) -> None:
+    """Pass 5: the recorded variables, from the recording patterns."""
+    system = res.system
+    loc, names = system.location, system.component_names
+    err = res.errors
     seen: set[tuple[str, str]] = set()
     all_full = [f"{c}.{n}" for c in names if c in res.variables for n in res.variables[c]]
     for j, pattern in enumerate(system.record):
@@ -533,7 +447,6 @@ def resolve(system: System) -> Resolution:
             else:
                 hint = _suggest(pattern, all_full)
             err.append(f"{loc}: recording.variables[{j}] {pattern!r} matches no variable{hint}")
-    return res
 
 
 def check_port_connection(res: Resolution, src: str, src_group, dst: str, dst_group) -> list[str]:
