@@ -236,7 +236,7 @@ def ensure_built(dest: Path | None = None) -> Path:
         Naming the directory and the variables that move it, if FMUs must be
         built and the directory cannot take them (read-only, a file in its place).
     """
-    from .engine.io import OutputDirError, check_writable
+    from ..engine.io import OutputDirError, check_writable
 
     dest = _dest(dest)
     if not all(is_up_to_date(m, dest) for m in MODELS):

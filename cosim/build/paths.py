@@ -49,7 +49,7 @@ def home() -> Path:
     if not os.path.isabs(data):  # the XDG spec: a relative value is to be ignored
         user = os.environ.get("HOME", "")
         if not os.path.isabs(user) or user.rstrip("/") == "":
-            from .engine.io import OutputDirError
+            from ..engine.io import OutputDirError
 
             raise OutputDirError(f"HOME is {user!r}, which names no home directory (and XDG_DATA_HOME is unset): "
                                  f"nothing is written under the filesystem root; set HOME, XDG_DATA_HOME or "

@@ -77,8 +77,8 @@ class Recorder(Observer):
         with ``name(obj, prefix)`` binding each object to a local name."""
         out = []
         for comp, call, f, ptr, b in self.reads:
-            out += [f"st = {name(f, 'F')}({name(ptr, 'P')}, {name(b.vr, 'VR')}, {name(b.nv, 'N')}, "
-                    f"{name(b.val, 'V')})",
+            args = ", ".join(name(a, pre) for a, pre in zip(b.args, ("VR", "N", "V", "NV")))
+            out += [f"st = {name(f, 'F')}({name(ptr, 'P')}, {args})",
                     f"if st > 1: return Failure({comp!r}, {call!r}, t0 + e * h, st, '', e)"]
         out.append(f"r = e // {self.interval}")
         if self.row_copies:
