@@ -12,6 +12,7 @@
                             [--plants nominal|perturbed] [--workers N]
     python -m cosim check FMU [FMU ...] [--out DIR] [--only CHECK,...] [--stop-time T] [--step H]
                           [--inputs FILE.csv] [--ref FILE.csv]
+    python -m cosim report DIR
 """
 
 from __future__ import annotations
@@ -88,7 +89,8 @@ def load(args):
 
 
 #: Files ``run`` writes into its output directory.
-RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png", "actuators.png")
+RUN_FILES = ("results.csv", "system.toml", "summary.json", "trajectory.png", "errors.png", "actuators.png",
+             "messages.json", "report.html")
 
 
 def failure_record(exc) -> dict:
@@ -143,6 +145,9 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
                 actuator_figure(result.data, tmp, limits=alloc.parameters, controller=cname,
                                 allocator=alloc.name, plant=plant,
                                 title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
+    from .report import report_beside
+
+    report_beside(out, getattr(result, "messages", None))  # a warning, never a failed run
     return summary
 
 
@@ -313,6 +318,11 @@ def build_parser() -> argparse.ArgumentParser:
     k = sub.add_parser("check", help="FMI 2.0 co-simulation compliance checklist on any FMU (docs/check.md)")
     check_cli.add_arguments(k, default_out=str(paths.home() / "checks"))
     k.set_defaults(func=check_cli.main)
+    from .report import cli as report_cli
+
+    rp = sub.add_parser("report", help="write report.html (one self-contained page) for a run, comparison or campaign folder")
+    report_cli.add_arguments(rp)
+    rp.set_defaults(func=report_cli.main)
     return ap
 
 

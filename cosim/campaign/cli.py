@@ -87,7 +87,11 @@ def main(args: argparse.Namespace) -> int:
             if not any((out / n).exists() for n in ("rows", "campaign.parquet", "campaign.csv")):
                 print(f"cosim campaign: --report-only: no rows in {out}", file=sys.stderr)
                 return 2
-            print("written: " + ", ".join(str(p) for p in rebuild_reports(spec, out)))
+            files = rebuild_reports(spec, out)
+            from ..report import report_beside
+
+            page = report_beside(out)
+            print("written: " + ", ".join(str(p) for p in files + ([page] if page else [])))
             return 0
         if getattr(args, "replay", None) is not None:
             rep = replay(spec, out, args.replay)
@@ -114,6 +118,9 @@ def main(args: argparse.Namespace) -> int:
               f"{spec.workers} worker(s) -> {out}", flush=True)
         res = run_campaign(spec, out, progress=progress, resume=args.resume, overwrite=args.overwrite,
                            dask=args.dask)
+        from ..report import report_beside
+
+        page = report_beside(out)  # a warning, never a failed campaign
     except (CampaignSpecError, CampaignStateError) as exc:
         print(f"cosim campaign: {exc}", file=sys.stderr)
         return 2
@@ -124,5 +131,5 @@ def main(args: argparse.Namespace) -> int:
     s = res.summary
     print(f"done in {s['wall_time_s']:.1f} s: " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v)
           + f"; pass rate {s['pass_rate_all']:.1%}")
-    print("written: " + ", ".join(str(p) for p in res.files))
+    print("written: " + ", ".join(str(p) for p in list(res.files) + ([page] if page else [])))
     return 0

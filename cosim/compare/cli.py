@@ -88,6 +88,9 @@ def main(args: argparse.Namespace) -> int:
             rec = compare(system, controllers, out)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+        from ..report import report_beside
+
+        report_beside(out)  # a warning, never a failed comparison
     ok = True
     for k, c in rec["controllers"].items():
         m = c["metrics"]
@@ -101,6 +104,6 @@ def main(args: argparse.Namespace) -> int:
         print(f"{k} ({c['model']}): {state}; funnel held: {m['funnel']['held']} "
               f"(exits d, o, t: {', '.join(str(v) for v in m['funnel']['exits'].values())}); "
               f"steady-state e_d RMS {rms} m; int |X| dt {m['effort']['X']['int_abs']:.4g} N s")
-    print(f"  written: {out}/comparison.json, comparison.md, compare_errors.png, compare_effort.png "
+    print(f"  written: {out}/comparison.json, comparison.md, compare_errors.png, compare_effort.png, report.html "
           f"and {', '.join(controllers)}/results.csv")
     return 0 if ok else 1

@@ -1,0 +1,163 @@
+"""The parts every report page shares: the HTML skeleton with plotly.js inline, escaping, tables,
+data embedded as JSON, and the min/max-preserving decimation that bounds a page's size."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["MAX_POINTS", "decimate", "esc", "fmt", "table", "page", "series"]
+
+#: Points per plotted series above which a series is decimated (min/max per bucket, so that peaks
+#: and funnel exits survive).  2,000 points is far more than a plot is wide in pixels, and keeps
+#: the paper run's page (about 70 series of 20,000 rows) near 6 MB, 3.6 MB of which is plotly.js.
+MAX_POINTS = 2000
+
+
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` reduced to at most ``max_points`` samples, keeping each bucket's min and max.
+
+    The samples are cut into ``max_points // 2`` buckets of consecutive indices; each bucket keeps
+    its smallest and largest ``y`` (in time order), and the first and last samples are always kept.
+    A series of ``max_points`` samples or fewer is returned as it is.
+
+    Parameters
+    ----------
+    t, y : ndarray, shape (n,)
+        Time [s] and values.
+    max_points : int
+        The bound (>= 4).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        The kept times and values, in time order.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    n = len(t)
+    if n <= max_points:
+        return t, y
+    buckets = max(2, max_points // 2)
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    keep = {0, n - 1}
+    finite = np.where(np.isfinite(y), y, 0.0)
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b <= a:
+            continue
+        seg = finite[a:b]
+        keep.add(a + int(np.argmin(seg)))
+        keep.add(a + int(np.argmax(seg)))
+    idx = np.array(sorted(keep))
+    return t[idx], y[idx]
+
+
+def _num(x: float) -> float | None:
+    """A float with 7 significant digits for JSON (None for NaN or inf: a gap in the plot)."""
+    if not math.isfinite(x):
+        return None
+    return float(f"{x:.7g}")
+
+
+def series(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> dict[str, Any]:
+    """``{"t": [...], "y": [...], "n": samples recorded, "decimated": bool}`` of one series."""
+    td, yd = decimate(t, y, max_points)
+    return {"t": [_num(v) for v in td.tolist()], "y": [_num(v) for v in yd.tolist()], "n": int(len(t)),
+            "decimated": bool(len(td) < len(t))}
+
+
+def esc(x: Any) -> str:
+    """HTML-escaped text of ``x``."""
+    return html.escape(str(x), quote=True)
+
+
+def fmt(v: Any, spec: str = ".4g") -> str:
+    """A table cell: '-' for None, yes/no for booleans, numbers by ``spec``."""
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "-" if not math.isfinite(float(v)) else format(float(v), spec)
+    return str(v)
+
+
+def table(header: Sequence[str], rows: Iterable[Sequence[Any]], cls: str = "", attrs: str = "") -> str:
+    """An HTML table; cells are escaped (pass ``markup(...)`` strings to keep HTML)."""
+    out = [f'<table class="{esc(cls)}" {attrs}><thead><tr>']
+    out += [f"<th>{esc(h)}</th>" for h in header]
+    out.append("</tr></thead><tbody>")
+    for r in rows:
+        out.append("<tr>" + "".join(f"<td>{c if isinstance(c, Markup) else esc(fmt(c))}</td>" for c in r) + "</tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+class Markup(str):
+    """Text that is HTML already (not escaped again by :func:`table`)."""
+
+
+def data_script(name: str, obj: Any) -> str:
+    """``<script>`` defining ``window.<name>`` as ``obj`` (JSON; ``</`` escaped so it cannot close the tag)."""
+    text = json.dumps(obj, allow_nan=False, separators=(",", ":")).replace("</", "<\\/")
+    return f"<script>window.{name} = {text};</script>"
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:0;color:#1b1b1b;background:#fafafa}
+header{background:#17324d;color:#fff;padding:14px 24px}
+header h1{margin:0;font-size:20px} header p{margin:4px 0 0;font-size:13px;opacity:.85}
+main{padding:8px 24px 40px;max-width:1400px}
+section{background:#fff;border:1px solid #ddd;border-radius:6px;padding:10px 16px;margin:14px 0}
+h2{font-size:16px;margin:6px 0 10px}
+table{border-collapse:collapse;font-size:13px;margin:6px 0}
+th,td{border:1px solid #ddd;padding:3px 8px;text-align:left;vertical-align:top}
+th{background:#eef2f6} table.sortable th{cursor:pointer;user-select:none}
+td.ok{color:#0a6b2b;font-weight:600} td.bad{color:#a4161a;font-weight:600}
+code,pre{font-family:ui-monospace,Menlo,Consolas,monospace;font-size:12px}
+pre{background:#f3f3f3;padding:8px;overflow-x:auto;white-space:pre-wrap}
+.note{font-size:12px;color:#555} .plot{width:100%;height:420px} .small{height:340px}
+.row{display:flex;flex-wrap:wrap;gap:12px} .row>div{flex:1 1 480px}
+label{font-size:13px} select{font-size:13px;max-width:420px}
+.log{max-height:300px;overflow-y:auto}
+"""
+
+_SORT_JS = """
+function cosimSortable(tbl){
+  tbl.querySelectorAll('th').forEach(function(th,i){
+    th.addEventListener('click',function(){
+      var body=tbl.tBodies[0], rows=Array.from(body.rows), asc=th.dataset.dir!=='asc';
+      tbl.querySelectorAll('th').forEach(function(h){h.dataset.dir='';});
+      th.dataset.dir=asc?'asc':'desc';
+      rows.sort(function(a,b){
+        var x=a.cells[i].textContent, y=b.cells[i].textContent, fx=parseFloat(x), fy=parseFloat(y);
+        var c=(!isNaN(fx)&&!isNaN(fy))?fx-fy:x.localeCompare(y);
+        return asc?c:-c;});
+      rows.forEach(function(r){body.appendChild(r);});
+    });
+  });
+}
+document.querySelectorAll('table.sortable').forEach(cosimSortable);
+"""
+
+
+def plotly_js() -> str:
+    """plotly.js of the installed ``plotly`` package, to be inlined (no network request)."""
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs()
+
+
+def page(title: str, subtitle: str, body: str, data: Mapping[str, Any], script: str) -> str:
+    """A whole self-contained page: styles, plotly.js, ``window.REPORT = data``, ``body`` and ``script``."""
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<meta name=\"viewport\" content=\"width=device-width,initial-scale=1\"><title>{esc(title)}</title>"
+            f"<style>{_CSS}</style><script>{plotly_js()}</script></head><body>"
+            f"<header><h1>{esc(title)}</h1><p>{esc(subtitle)}</p></header><main>{body}</main>"
+            f"{data_script('REPORT', data)}<script>{_SORT_JS}\n{script}</script></body></html>\n")
