@@ -32,11 +32,25 @@ def read_campaign_rows(folder: Path) -> list[dict[str, Any]]:
     return read_rows(folder / "campaign.csv")
 
 
-def replay_command(spec: Mapping[str, Any], folder: Path, run: int) -> str:
+def _spec_argument(spec: Mapping[str, Any]) -> tuple[str, str | None]:
+    """The ``--spec`` argument of a campaign (its built-in name or its file) and that spec's own scenario."""
+    from ..campaign.spec import BUILTIN_SPECS, load_spec
+
+    src = str(spec.get("source") or "")
+    arg = str(spec.get("name")) if spec.get("name") in BUILTIN_SPECS and src.startswith("built-in") else src
+    try:
+        own = load_spec(arg).scenario
+    except Exception:  # a spec file moved or removed since: the command still names it
+        own = None
+    return arg, own
+
+
+def replay_command(spec: Mapping[str, Any], folder: Path, run: int, spec_arg: tuple[str, str | None] | None = None) -> str:
     """The command that re-simulates run ``run`` alone (``python -m cosim campaign ... --replay N``),
     with the spec options the campaign was run with (``summary.json``'s ``spec``)."""
-    parts = ["python", "-m", "cosim", "campaign", "--spec", str(spec.get("source") or spec.get("name"))]
-    if spec.get("scenario"):
+    arg, own = spec_arg or _spec_argument(spec)
+    parts = ["python", "-m", "cosim", "campaign", "--spec", arg]
+    if spec.get("scenario") and spec["scenario"] != own:  # the scenario was given on the command line
         parts.append(str(spec["scenario"]))
     if spec.get("runs") is not None and spec.get("sampling") != "grid":
         parts += ["--runs", str(spec["runs"])]
@@ -62,6 +76,7 @@ def campaign_page(folder: Path) -> str:
     summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     rows = read_campaign_rows(folder)
     spec = summary.get("spec") or {}
+    sarg = _spec_argument(spec)
     pcols = []
     for r in rows[:1]:
         known = set(TABLE_COLUMNS) | {"steps", "setup_s", "pid", "error", "violations", "first_exit_source",
@@ -98,11 +113,11 @@ def campaign_page(folder: Path) -> str:
     wcols = [c for c in ("run", "class", "outcome", "peak_max", "margin", "worst_channel", "first_exit_t",
                          "first_exit_channels") if worst and c in worst[0]]
     worst_table = table(wcols + ["replay"], [[w.get(c) for c in wcols]
-                                            + [Markup(f"<code>{esc(replay_command(spec, folder, int(w['run'])))}</code>")]
+                                            + [Markup(f"<code>{esc(replay_command(spec, folder, int(w['run']), sarg))}</code>")]
                                             for w in worst], attrs='id="worst-table"')
     points = [{"run": int(r["run"]), "outcome": r.get("outcome"), "peak": _jsonable(r.get("peak_max")),
                "margin": _jsonable(r.get("margin")), "params": {p: _jsonable(r.get(p)) for p in pcols},
-               "replay": replay_command(spec, folder, int(r["run"]))} for r in rows]
+               "replay": replay_command(spec, folder, int(r["run"]), sarg)} for r in rows]
     options = "".join(f'<option value="{esc(p)}">{esc(p)}</option>' for p in pcols)
     body = [f'<section><h2>Outcomes and their 95 % Wilson intervals</h2>{fractions}'
             f'<p class="note">{esc(summary.get("note", ""))}; the interval is Wilson\'s score interval '
@@ -114,7 +129,7 @@ def campaign_page(folder: Path) -> str:
             '<p class="note">Hover a point for its run index and the command that replays it; |xi| = 1 is the '
             'funnel\'s edge.</p><pre id="hover-replay" class="note"></pre></section>',
             f'<section><h2>Worst runs</h2>{worst_table}</section>',
-            f'<section><h2>Runs</h2>{filt}{runs_table}<p class="note">Click a column head to sort.</p></section>']
+            f'<section><h2>Runs</h2>{filt}<div style="overflow-x:auto">{runs_table}</div><p class="note">Click a column head to sort.</p></section>']
     if summary.get("missing_runs"):
         body.insert(0, f'<section><h2>Missing runs</h2><p>{esc(", ".join(map(str, summary["missing_runs"])))}'
                        "</p></section>")

@@ -108,6 +108,8 @@ def compare_page(folder: Path) -> str:
 _SCRIPT = r"""
 var R = window.REPORT;
 var UNITS = {X:'N', M:'N m', N:'N m'};
+var PALETTE = ['#1f77b4', '#d62728', '#2ca02c', '#9467bd', '#ff7f0e', '#8c564b'];
+function color(k){ return PALETTE[R.keys.indexOf(k) % PALETTE.length]; }
 function drawErrors(v){
   var f = R.funnel, traces = [];
   var hi = v === 'e_d' ? f.d_hi : (v === 'e_o' ? f.o_hi : f.t_hi);
@@ -117,7 +119,7 @@ function drawErrors(v){
                fillcolor:'rgba(150,150,150,0.2)', name:"PPC's funnel"});
   R.keys.forEach(function(k){
     var r = R.runs[k]; if (!r || !r.errors) return;
-    traces.push({x:r.errors[v].t, y:r.errors[v].y, mode:'lines', line:{width:1.2}, name:k});
+    traces.push({x:r.errors[v].t, y:r.errors[v].y, mode:'lines', line:{width:1.2, color:color(k)}, name:k});
   });
   Plotly.react('error-plot', traces, {margin:{t:20, r:20, b:40, l:60}, xaxis:{title:'t [s]'},
     yaxis:{title:v, type: v === 'e_d' ? 'log' : 'linear'}, legend:{orientation:'h'}}, {responsive:true});
@@ -126,8 +128,8 @@ function drawEffort(w){
   var a = [], b = [];
   R.keys.forEach(function(k){
     var r = R.runs[k]; if (!r || !r.effort[w]) return;
-    a.push({x:r.effort[w].tau.t, y:r.effort[w].tau.y, mode:'lines', line:{width:1}, name:k});
-    b.push({x:r.effort[w].int_abs.t, y:r.effort[w].int_abs.y, mode:'lines', line:{width:1.2}, name:k});
+    a.push({x:r.effort[w].tau.t, y:r.effort[w].tau.y, mode:'lines', line:{width:1, color:color(k)}, name:k});
+    b.push({x:r.effort[w].int_abs.t, y:r.effort[w].int_abs.y, mode:'lines', line:{width:1.2, color:color(k)}, name:k});
   });
   Plotly.react('effort-plot', a, {margin:{t:30, r:20, b:40, l:60}, title:{text:w+' ['+UNITS[w]+']', font:{size:13}},
     xaxis:{title:'t [s]'}, legend:{orientation:'h'}}, {responsive:true});

@@ -108,9 +108,11 @@ def svg(components: list[tuple[str, str]], conns: list[Edge], width: int = 900, 
              f'viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="11">',
              '<defs><marker id="arrow" viewBox="0 0 10 10" refX="9" refY="5" markerWidth="7" markerHeight="7" '
              'orient="auto-start-reverse"><path d="M0,0 L10,5 L0,10 z" fill="#3b5b7a"/></marker></defs>']
+    seen: dict[tuple[str, str], int] = {}
     for e in conns:
         if e.src not in pos or e.dst not in pos:
             continue
+        k = seen[(e.src, e.dst)] = seen.get((e.src, e.dst), -1) + 1
         (x1, y1), (x2, y2) = pos[e.src], pos[e.dst]
         if e.src == e.dst:
             continue
@@ -125,8 +127,8 @@ def svg(components: list[tuple[str, str]], conns: list[Edge], width: int = 900, 
             return x + sx * s, y + sy * s
         ax_, ay_ = border(x1, y1, ux, uy)
         bx_, by_ = border(x2, y2, -ux, -uy)
-        # bend to the left of the direction of travel, so that A->B and B->A part
-        bend = 0.18 * d
+        # bend to the left of the direction of travel, so that A->B and B->A part; a second A->B bends further
+        bend = (0.15 + 0.2 * k) * d
         mx, my = (ax_ + bx_) / 2 - uy * bend, (ay_ + by_) / 2 + ux * bend
         lx, ly = (ax_ + 2 * mx + bx_) / 4, (ay_ + 2 * my + by_) / 4
         parts.append(f'<path class="edge" d="M{ax_:.1f},{ay_:.1f} Q{mx:.1f},{my:.1f} {bx_:.1f},{by_:.1f}" '
