@@ -1,7 +1,7 @@
 """Rerunnable: the README's screenshots of the three report pages, ``docs/report-run.png``,
 ``docs/report-comparison.png`` and ``docs/report-campaign.png``.
 
-    python scripts/report_screenshots.py [--work DIR] [--keep]
+    python scripts/report_screenshots.py [--work DIR] [--reuse] [--only run|comparison|campaign]
 
 Runs ``python -m cosim run paper --stop-time 20``, ``compare paper --stop-time 20`` and
 ``campaign robustness --runs 20 --stop-time 5`` into a work folder (a temporary one unless
@@ -35,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", help="work folder (default: a temporary one)")
     ap.add_argument("--only", choices=tuple(COMMANDS), action="append", help="only these pages")
+    ap.add_argument("--reuse", action="store_true",
+                    help="a folder of --work that holds outputs already is not run again: its report is rewritten")
     args = ap.parse_args(argv)
     from PIL import Image
     from playwright.sync_api import sync_playwright
@@ -44,6 +46,10 @@ def main(argv: list[str] | None = None) -> int:
     pages = {}
     for kind in args.only or COMMANDS:
         out = work / kind
+        if args.reuse and (out / "report.html").exists():
+            subprocess.run([sys.executable, "-m", "cosim", "report", str(out)], check=True, cwd=ROOT)
+            pages[kind] = out / "report.html"
+            continue
         cmd = [sys.executable, "-m", "cosim", *COMMANDS[kind], "--out", str(out)]
         if kind == "campaign" and out.exists():
             cmd.append("--overwrite")

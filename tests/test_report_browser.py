@@ -107,7 +107,7 @@ def test_run_page(browser, work, tmp_path):
     # the diagram: a box per component, an arrow per connection, each labelled with a type and units
     assert pg.page.locator("#system-diagram g.component").count() == 4
     assert pg.page.locator("#system-diagram path.edge").count() == 6
-    labels = pg.page.locator("#system-diagram text.edge-label").all_inner_texts()
+    labels = pg.page.locator("#system-diagram text.edge-label").all_text_contents()
     assert any("LinearVelocity" in s and "m/s" in s for s in labels), labels
     # the plots: the funnel figure (3 errors, each with its band) and the picked variable
     ft = pg.traces("funnel-plot")

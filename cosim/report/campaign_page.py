@@ -158,9 +158,9 @@ function drawParam(p){
   });
   var line = function(y){ return [{type:'line', xref:'paper', x0:0, x1:1, y0:y, y1:y, line:{color:'#999', dash:'dash'}}]; };
   Plotly.react('peak-plot', a, {margin:{t:30, r:20, b:50, l:60}, title:{text:'peak |xi|', font:{size:13}},
-    xaxis:{title:p}, yaxis:{title:'peak |xi|'}, shapes:line(1), hovermode:'closest'}, {responsive:true});
+    xaxis:{title:{text:p}}, yaxis:{title:{text:'peak |xi|'}}, shapes:line(1), hovermode:'closest'}, {responsive:true});
   Plotly.react('margin-plot', b, {margin:{t:30, r:20, b:50, l:60}, title:{text:'margin 1 - peak |xi|', font:{size:13}},
-    xaxis:{title:p}, yaxis:{title:'margin'}, shapes:line(0), hovermode:'closest'}, {responsive:true});
+    xaxis:{title:{text:p}}, yaxis:{title:{text:'margin'}}, shapes:line(0), hovermode:'closest'}, {responsive:true});
   ['peak-plot', 'margin-plot'].forEach(function(id){
     document.getElementById(id).on('plotly_hover', function(ev){
       document.getElementById('hover-replay').textContent = ev.points[0].customdata; });

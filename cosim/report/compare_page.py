@@ -121,8 +121,8 @@ function drawErrors(v){
     var r = R.runs[k]; if (!r || !r.errors) return;
     traces.push({x:r.errors[v].t, y:r.errors[v].y, mode:'lines', line:{width:1.2, color:color(k)}, name:k});
   });
-  Plotly.react('error-plot', traces, {margin:{t:20, r:20, b:40, l:60}, xaxis:{title:'t [s]'},
-    yaxis:{title:v, type: v === 'e_d' ? 'log' : 'linear'}, legend:{orientation:'h'}}, {responsive:true});
+  Plotly.react('error-plot', traces, {margin:{t:20, r:20, b:40, l:60}, xaxis:{title:{text:'t [s]'}},
+    yaxis:{title:{text:v}, type: v === 'e_d' ? 'log' : 'linear'}, legend:{orientation:'h'}}, {responsive:true});
 }
 function drawEffort(w){
   var a = [], b = [];
@@ -132,9 +132,9 @@ function drawEffort(w){
     b.push({x:r.effort[w].int_abs.t, y:r.effort[w].int_abs.y, mode:'lines', line:{width:1.2, color:color(k)}, name:k});
   });
   Plotly.react('effort-plot', a, {margin:{t:30, r:20, b:40, l:60}, title:{text:w+' ['+UNITS[w]+']', font:{size:13}},
-    xaxis:{title:'t [s]'}, legend:{orientation:'h'}}, {responsive:true});
+    xaxis:{title:{text:'t [s]'}}, legend:{orientation:'h'}}, {responsive:true});
   Plotly.react('effort-int-plot', b, {margin:{t:30, r:20, b:40, l:60},
-    title:{text:'int |'+w+'| dt ['+UNITS[w]+' s]', font:{size:13}}, xaxis:{title:'t [s]'},
+    title:{text:'int |'+w+'| dt ['+UNITS[w]+' s]', font:{size:13}}, xaxis:{title:{text:'t [s]'}},
     legend:{orientation:'h'}}, {responsive:true});
 }
 var es = document.getElementById('error-select'), fs = document.getElementById('effort-select');

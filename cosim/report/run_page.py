@@ -218,7 +218,7 @@ function drawVar(name){
   traces.push({x:s.t, y:s.y, mode:'lines', line:{color:'#17324d', width:1.2}, name:name});
   var note = s.decimated ? ' (decimated: '+s.t.length+' of '+s.n+' samples, min/max kept)' : '';
   Plotly.react('var-plot', traces, {title:{text:name+note, font:{size:13}}, margin:{t:40, r:20, b:40, l:60},
-    xaxis:{title:'t [s]'}, shapes:shapes, annotations:ann, showlegend:!!f, legend:{orientation:'h'}},
+    xaxis:{title:{text:'t [s]'}}, shapes:shapes, annotations:ann, showlegend:!!f, legend:{orientation:'h'}},
     {responsive:true});
 }
 var sel = document.getElementById('var-select');
