@@ -14,7 +14,7 @@ __all__ = ["MAX_POINTS", "decimate", "esc", "fmt", "table", "page", "series"]
 
 #: Points per plotted series above which a series is decimated (min/max per bucket, so that peaks
 #: and funnel exits survive).  2,000 points is far more than a plot is wide in pixels, and keeps
-#: the paper run's page (about 70 series of 20,000 rows) near 6 MB, 3.6 MB of which is plotly.js.
+#: the paper run's page (64 series of 20,001 rows) at 6.7 MB, 4.8 MB of which is plotly.js (plotly 7.2).
 MAX_POINTS = 2000
 
 
