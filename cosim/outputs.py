@@ -12,7 +12,7 @@ __all__ = ["RUN_FILES", "FIGURES", "failure_record", "write_outputs", "is_projec
 #: Figures a run may write (only those its recording supports; outputs.png for anyone's system).
 FIGURES = ("trajectory.png", "errors.png", "actuators.png", "outputs.png")
 #: Files ``run`` writes into its output directory.
-RUN_FILES = ("results.csv", "system.toml", "summary.json") + FIGURES
+RUN_FILES = ("results.csv", "system.toml", "summary.json") + FIGURES + ("messages.json", "report.html")
 
 
 def failure_record(exc: Any) -> dict:
@@ -60,6 +60,7 @@ def _generic_outputs(result: Any, system: Any, out: Path, failure: dict | None) 
     write_json(out / "summary.json", summary)
     if summary["figures"]:
         outputs_figure(result.data, out / "outputs.png", outputs, title=f"{system.name}: recorded outputs")
+    summary["files"] = _report(out, result)
     return summary
 
 
@@ -129,4 +130,16 @@ def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = No
                                 title=f"{system.name}: demanded vs achieved wrench, commands vs limits")
             drawn.add("actuators.png")
     summary["figures"] = sorted(drawn)
+    summary["files"] = _report(out, result)
     return summary
+
+
+def _report(out: Path, result: Any) -> list[str]:
+    """report.html (and messages.json, the FMU log) beside the run; a warning, never a failed run.
+    Returns the names of the files written."""
+    from .report import report_beside
+
+    messages = getattr(result, "messages", None)
+    page = report_beside(out, messages)
+    return (["messages.json"] if messages is not None and (out / "messages.json").exists() else []) + \
+        (["report.html"] if page is not None else [])

@@ -138,7 +138,10 @@ def main(args: argparse.Namespace) -> int:
                 return 2
             with DirectoryLock(out, f"cosim campaign --report-only {spec.name}"):
                 written = rebuild_reports(spec, out)
-            print("written: " + ", ".join(str(p) for p in written))
+                from ..report import report_beside
+
+                page = report_beside(out)
+            print("written: " + ", ".join(str(p) for p in written + ([page] if page else [])))
             return 0
 
         def progress(row, done, total):
@@ -153,6 +156,9 @@ def main(args: argparse.Namespace) -> int:
               f"{spec.workers} worker(s) -> {out}", flush=True)
         res = run_campaign(spec, out, progress=progress, resume=args.resume, overwrite=args.overwrite,
                            dask=args.dask)
+        from ..report import report_beside
+
+        page = report_beside(out)  # a warning, never a failed campaign
     except (CampaignSpecError, CampaignStateError) as exc:
         print(f"cosim campaign: {exc}", file=sys.stderr)
         return 2
@@ -163,5 +169,5 @@ def main(args: argparse.Namespace) -> int:
     s = res.summary
     print(f"done in {s['wall_time_s']:.1f} s: " + ", ".join(f"{k} {v}" for k, v in s["outcomes"].items() if v)
           + f"; pass rate {s['pass_rate_all']:.1%}")
-    print("written: " + ", ".join(str(p) for p in res.files))
+    print("written: " + ", ".join(str(p) for p in list(res.files) + ([page] if page else [])))
     return 0

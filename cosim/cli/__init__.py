@@ -1,5 +1,5 @@
 """Command line of the co-simulation, ``python -m cosim`` or ``auv-cosim``: one module per
-subcommand (``run``, ``list``, ``info``, ``export``, ``check``, ``verify``, ``campaign``,
+subcommand (``run``, ``list``, ``info``, ``export``, ``check``, ``verify``, ``campaign``, ``report``,
 ``compare``), each with ``add_arguments(parser)`` and ``main(args) -> int``; this package
 wires them and turns user errors, interrupts and write failures into one line and an
 exit status (README, "Command line" and "Off the happy path")."""
@@ -23,7 +23,7 @@ __all__ = ["COMMANDS", "SCENARIOS", "UsageError", "build_parser", "main", "entry
 SCENARIOS = scenarios.DIR
 
 #: Subcommands, in the order of ``--help``; each is the module ``cosim.cli.<name>``.
-COMMANDS = ("run", "list", "info", "export", "verify", "campaign", "compare", "check")
+COMMANDS = ("run", "list", "info", "export", "verify", "campaign", "compare", "check", "report")
 
 #: errno values that mean "the disk did not take the file": a write failure, not a bug.
 WRITE_ERRNOS = {errno.EFBIG: "file too large for the file-size limit (ulimit -f)",

@@ -111,7 +111,7 @@ def written_line(out: Path, summary: dict) -> str:
     """``written: DIR/results.csv, system.toml, summary.json, <the figures written>``."""
     from ..engine.master import OUTPUT_FILES
 
-    names = list(OUTPUT_FILES) + ["summary.json"] + list(summary.get("figures", []))
+    names = list(OUTPUT_FILES) + ["summary.json"] + list(summary.get("figures", [])) + list(summary.get("files", []))
     return f"written: {out}/{names[0]}, " + ", ".join(names[1:])
 
 
