@@ -104,7 +104,7 @@ def main(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
         from ..report import report_beside
 
-        report_beside(out)  # a warning, never a failed comparison
+        page = report_beside(out)  # a warning, never a failed comparison
     if rec.get("interrupted"):
         i = rec["interrupted"]
         print(f"cosim compare: interrupted by {i['reason']}" + (f" during {i['controller']}" if i["controller"] else "")
@@ -124,6 +124,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"{k} ({c['model']}): {state}; funnel held: {m['funnel']['held']} "
               f"(exits d, o, t: {', '.join(str(v) for v in m['funnel']['exits'].values())}); "
               f"steady-state e_d RMS {rms} m; int |X| dt {m['effort']['X']['int_abs']:.4g} N s")
-    print(f"  written: {out}/comparison.json, comparison.md, compare_errors.png, compare_effort.png, report.html "
+    print(f"  written: {out}/comparison.json, comparison.md, compare_errors.png, compare_effort.png, "
+          f"{'report.html ' if page else ''}"
           f"and {', '.join(controllers)}/results.csv")
     return 0 if ok else 1

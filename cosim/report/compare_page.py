@@ -31,7 +31,8 @@ def compare_page(folder: Path) -> str:
     """The HTML of the report page of the comparison in ``folder``."""
     from auvppc.control import PpcParams
 
-    from ..compare.metrics import WRENCH, Roles, funnel_rho, tracking_errors
+    from ..analysis.metrics import WRENCH, funnel_rho, tracking_errors
+    from ..analysis.roles import Roles
     from .run_page import read_results
 
     folder = Path(folder)
