@@ -132,6 +132,21 @@ def test_set_keys_are_checked_too(fmu_dir):
         C.base_system(spec, fmu_dir=fmu_dir)
 
 
+def test_set_gives_components_their_own_rate(fmu_dir):
+    """[set] "components.NAME.step" is a campaign's per-component rate; wrong names and values are refused."""
+    spec = parse_spec('[campaign]\nscenario = "paper"\nsampling = "grid"\n[set]\n'
+                      '"components.disturbance.step" = 0.01\n"components.reference.step" = 0.01\n')
+    system = C.base_system(spec, fmu_dir=fmu_dir)
+    steps = {c.name: c.step for c in system.components}
+    assert steps == {"plant": None, "controller": None, "disturbance": 0.01, "reference": 0.01}
+    for body, msg in (('"components.disturbanc.step" = 0.01', r"no component 'disturbanc'.*did you mean 'disturbance'"),
+                      ('"components.disturbance.seed" = 3', r"only components.disturbance.step can be set"),
+                      ('"components.disturbance.step" = -1.0', r"takes a step > 0")):
+        bad = parse_spec('[campaign]\nscenario = "paper"\nsampling = "grid"\n[set]\n' + body + "\n")
+        with pytest.raises(CampaignSpecError, match=msg):
+            C.base_system(bad, fmu_dir=fmu_dir)
+
+
 # --------------------------------------------------------------------------- sampling
 
 

@@ -27,7 +27,8 @@ Campaign spec (TOML; the built-in ones are :data:`BUILTIN_SPECS`)::
     steady_from = 45.0            # [s], optional: start of the "steady-state" e_d window (default: below)
 
     [set]                         # fixed overrides of the base, applied before sampling
-    "reference.shape" = 1         # any "component.parameter", a virtual name or "system.step"
+    "reference.shape" = 1         # any "component.parameter", a virtual name, "system.step" or
+    "components.disturbance.step" = 0.01   # a component's own communication step [s] (per-component rates)
 
     [parameters."plant.m_u"]      # one table per perturbed parameter, named by its target
     scale = [0.5, 2.0]            # a factor on the base value, uniform in [0.5, 2.0]

@@ -126,6 +126,19 @@ def _target_problem(system, target: str, kind: str | None, values: Sequence[Any]
         if target == "system.algorithm" and kind not in (None, "choice"):
             return "system.algorithm takes choice = [\"gauss-seidel\", \"jacobi\"]"
         return ""
+    if head == "components" and "components" not in system.component_names:
+        # a component's own communication step (per-component rates): a campaign
+        # shortcut in [set], checked by apply_overrides, never drawn
+        cname, _, ckey = rest.partition(".")
+        if cname not in system.component_names:
+            return f"no component {cname!r} in the scenario{_suggest(cname, system.component_names)}"
+        if ckey != "step":
+            return f"{target!r}: only components.{cname}.step can be set (a parameter is {cname}.<parameter>)"
+        if kind is not None and kind != "choice":
+            return f"{target!r} is a rate of the campaign: set it in [set], do not draw it"
+        if not all(_is_number(v) and v > 0 for v in values):
+            return f"{target!r} takes a step > 0 [s], e.g. 0.01"
+        return ""
     if not rest:
         return f"{target!r} must look like 'component.parameter' (e.g. 'plant.m_u')"
     if head not in system.component_names:
