@@ -241,6 +241,27 @@ def test_csv_round_trip(toy_fmu_dir, tmp_path):
     assert (tmp_path / "system.toml").exists()
 
 
+def test_csv_text_is_fmpys_byte_for_byte(toy_fmu_dir, tmp_path):
+    """The column-wise writer gives the bytes of fmpy.util.write_csv (bools as int8)."""
+    import dataclasses
+
+    from fmpy.util import write_csv
+
+    r = run(toy_system(toy_fmu_dir, interval=0.1))
+    vals = [0.1, -0.0, 1e-7, 1e16, 123456789.123, math.nan, math.inf, -math.inf, 2.0 ** -1074, 1 / 3]
+    data = np.zeros(len(vals), dtype=[("time", np.float64), ("a.x", np.float64), ("a.n", np.int32),
+                                      ("a.b", np.bool_)])
+    data["time"] = np.arange(len(vals)) * 0.1
+    data["a.x"] = vals
+    data["a.n"] = np.arange(len(vals)) * -7 + 2 ** 31 - 100
+    data["a.b"] = np.arange(len(vals)) % 3 == 0
+    mine = dataclasses.replace(r, data=data).write_csv(tmp_path / "mine.csv").read_bytes()
+    write_csv(str(tmp_path / "fmpy.csv"), data.astype([(n, np.int8 if data.dtype[n] == np.bool_ else data.dtype[n])
+                                                       for n in data.dtype.names]))
+    assert mine == (tmp_path / "fmpy.csv").read_bytes()
+    assert_array_equal(read_csv(tmp_path / "mine.csv")["a.x"], data["a.x"])
+
+
 def test_result_helpers(toy_fmu_dir):
     r = run(toy_system(toy_fmu_dir, stop=1.0))
     assert r.real_time_factor > 0

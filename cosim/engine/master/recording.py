@@ -180,19 +180,25 @@ class Result:
             raise KeyError(f"no column {name!r} in the result{hint}") from None
 
     def write_csv(self, path: Union[str, Path]) -> Path:
-        """Write the result with :func:`fmpy.util.write_csv` (readable by ``read_csv``).
+        """Write the result in the text of :func:`fmpy.util.write_csv` (readable by ``read_csv``).
 
-        Written to a temporary file beside ``path`` and renamed into place, so
-        a reader never sees a half-written file.  Boolean columns are written
-        as 0/1 (``read_csv`` parses every column as a number).
+        The same bytes as fmpy's writer (a quoted header, then each value as
+        ``str`` of its scalar: the shortest text that reads back to the same
+        float64), written column-wise: fmpy's writer indexes the array cell by
+        cell, about 1 us a value, which for the paper's 20,001 rows took longer
+        than the figures.  Written to a temporary file beside ``path`` and
+        renamed into place, so a reader never sees a half-written file.
+        Boolean columns are written as 0/1 (``read_csv`` parses every column as
+        a number).
         """
-        from fmpy.util import write_csv
-
         data = self.data
-        if any(data.dtype[n] == np.bool_ for n in data.dtype.names):
-            dt = np.dtype([(n, np.int8 if data.dtype[n] == np.bool_ else data.dtype[n]) for n in data.dtype.names])
-            data = data.astype(dt)
+        names = data.dtype.names
+        # tolist() gives Python floats and ints, whose str is numpy's str of the
+        # scalar (both the shortest round-trip repr); bools become 0/1 as in int8
+        cols = [(data[n].astype(np.int8) if data.dtype[n] == np.bool_ else data[n]).tolist() for n in names]
         path = Path(path)
         with atomic_path(path) as tmp:
-            write_csv(str(tmp), data)
+            with open(tmp, "w") as f:
+                f.write(",".join(f'"{n}"' for n in names) + "\n")
+                f.writelines(",".join(map(str, row)) + "\n" for row in zip(*cols))
         return path
