@@ -138,7 +138,9 @@ def _metrics(data: np.ndarray, ctrl: str, plant: str, step: float, steady_from: 
 
 
 def _record_patterns(ctrl: str, plant: str) -> tuple[str, ...]:
-    return (f"{ctrl}.xi_peak.*", f"{ctrl}.funnel.*", f"{ctrl}.xi.*", f"{ctrl}.err.e_d", f"{plant}.nu.*")
+    """What :func:`_metrics` reads, and nothing else (a campaign keeps no trajectory)."""
+    return (f"{ctrl}.xi_peak.*", f"{ctrl}.funnel.*", f"{ctrl}.xi.*", f"{ctrl}.err.e_d",
+            *(f"{plant}.nu.{s}" for s in ("u", "v", "w", "p")))
 
 
 def _prepare(task: Mapping[str, Any]):
