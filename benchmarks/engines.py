@@ -20,9 +20,10 @@ another's loaded FMUs or imported slave modules):
     internal step 1 ms.
 
 Every engine records pose.x/y/z and tau.X/M/N every 10 ms and the final
-peak |xi| and funnel violations.  Prints the wall time of each run (loading,
-initialization, stepping and recording), its median, microseconds per 1-ms
-step, and the ratio to ``ours-gs``.
+peak |xi| and funnel violations.  Prints the CPU time (the child's, all its
+threads) and the wall time of each run (loading, initialization, stepping and
+recording), their medians, microseconds per 1-ms step, and the ratios to
+``ours-gs``.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ import json, sys, time
 sys.path[:0] = {paths!r}
 engine, target, stop = {engine!r}, {target!r}, {stop!r}
 record, final = {record!r}, {final!r}
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 if engine.startswith("ours"):
     from cosim.engine.master import run
     from cosim import scenarios
@@ -62,8 +63,8 @@ elif engine.startswith("libcosim"):
 else:
     import fmpy
     d = fmpy.simulate_fmu(target, stop_time=stop, output_interval=0.01, output=record + final)
-wall = time.perf_counter() - t0
-print("RESULT " + json.dumps({{"wall": wall, "final": {{n: float(d[n][-1]) for n in final}}}}))
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+print("RESULT " + json.dumps({{"wall": wall, "cpu": cpu, "final": {{n: float(d[n][-1]) for n in final}}}}))
 '''
 
 
@@ -99,11 +100,12 @@ def main(argv=None) -> int:
         raise SystemExit(f"unknown engines {sorted(unknown)}; use {', '.join(ENGINES)}")
     steps = round(args.stop_time / 0.001)
     medians: dict[str, float] = {}
+    cpu_medians: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="engines-") as tmp:
         work = Path(tmp)
         for engine in engines:
             target = prepare(engine, Path(args.scenario), work)
-            walls, final, error = [], {}, ""
+            walls, cpus, final, error = [], [], {}, ""
             for _ in range(args.repeat):
                 code = CHILD.format(paths=[str(ROOT), str(ROOT / "fmu_sources")], engine=engine, target=target,
                                     stop=args.stop_time, record=RECORD, final=FINAL)
@@ -115,15 +117,17 @@ def main(argv=None) -> int:
                     break
                 out = json.loads(line[7:])
                 walls.append(out["wall"])
+                cpus.append(out["cpu"])
                 final = out["final"]
             if error:
                 print(f"{engine:14s} FAILED: {error}")
                 continue
-            med = statistics.median(walls)
-            medians[engine] = med
-            ratio = f"{med / medians['ours-gs']:5.2f}x ours-gs" if "ours-gs" in medians else ""
+            med, cpu = statistics.median(walls), statistics.median(cpus)
+            medians[engine], cpu_medians[engine] = med, cpu
+            ratio = (f"{cpu / cpu_medians['ours-gs']:5.2f}x ours-gs CPU, {med / medians['ours-gs']:5.2f}x wall"
+                     if "ours-gs" in medians else "")
             peaks = " ".join(f"{k.split('.')[-1]}={v:.3f}" for k, v in final.items() if "xi_peak" in k)
-            print(f"{engine:14s} {med:7.2f} s  {med / steps * 1e6:6.1f} us/step  {ratio:16s} "
+            print(f"{engine:14s} {cpu:7.2f} s CPU {med:7.2f} s wall  {cpu / steps * 1e6:6.1f} us/step CPU  {ratio:32s} "
                   f"(runs: {', '.join(f'{w:.2f}' for w in walls)})  peak|xi|: {peaks}  "
                   f"violations={final['controller.funnel.violations']:.0f}")
     return 0

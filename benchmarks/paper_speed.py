@@ -2,7 +2,7 @@
 """Speed of the paper scenario: co-simulation of the four FMUs vs a
 monolithic pure-Python loop of the same closed loop, in one process.
 
-    python benchmarks/paper_speed.py [--stop-time 200] [--repeat 3] [--jacobi] [--profile]
+    python benchmarks/paper_speed.py [--stop-time 200] [--repeat 3] [--jacobi] [--profile] [--no-cli]
 
 Prints, for each variant, the median over ``--repeat`` runs of the
 microseconds per macro-step and the real-time factor, and the ratio
@@ -12,6 +12,10 @@ exchange; both record every 10 ms.  ``--profile`` adds a cProfile of one
 co-simulation run (top functions by own time).  A third line calls the
 four slave classes directly from Python (no FMI layer), which splits the
 co-simulation's overhead into the slave layer and the FMI bridge plus master.
+The whole CLI (``python -m cosim run``, in a child process: start, imports,
+run, results.csv, summary.json, figures) is timed too, its ratio to the
+monolithic loop printed, and the CSV writer and the figures timed alone.
+Every figure is CPU time (other jobs may share the cores) beside wall time.
 """
 
 from __future__ import annotations
@@ -36,27 +40,29 @@ def params_by_model(system) -> dict[str, dict]:
     return {Path(str(c.fmu)).stem: dict(c.parameters) for c in system.components}
 
 
-def time_cosim(system, repeat: int) -> list[tuple[float, int]]:
+def time_cosim(system, repeat: int) -> list[tuple[float, float, int]]:
     out = []
     for _ in range(repeat):
+        c0 = time.process_time()
         r = run(system)
-        out.append((r.wall_time, r.steps))
+        out.append((r.wall_time, time.process_time() - c0, r.steps))
     return out
 
 
-def time_mono(system, repeat: int) -> list[tuple[float, int]]:
+def time_mono(system, repeat: int) -> list[tuple[float, float, int]]:
     p = params_by_model(system)
     every = max(1, int(round((system.output_interval or system.step) / system.step)))
     out = []
     for _ in range(repeat):
+        c0 = time.process_time()
         r = run_monolithic(p.get("AuvPlant"), p.get("PpcController"), p.get("OceanDisturbance"),
                            p.get("ReferenceTrajectory"), step=system.step, stop_time=system.stop_time,
                            start_time=system.start_time, algorithm=system.algorithm, record_every=every)
-        out.append((r.wall_time, r.steps))
+        out.append((r.wall_time, time.process_time() - c0, r.steps))
     return out
 
 
-def time_slaves_direct(system, repeat: int) -> list[tuple[float, int]]:
+def time_slaves_direct(system, repeat: int) -> list[tuple[float, float, int]]:
     """The four slave classes called directly from Python, in the master's
     Gauss-Seidel pattern (set, doStep, get), with no FMI layer at all: the
     slave layer's own cost, without pythonfmu's C bridge or the master."""
@@ -87,7 +93,7 @@ def time_slaves_direct(system, repeat: int) -> list[tuple[float, int]]:
         C.set_real(crv, R.get_real(rv))
         C.exit_initialization_mode()
         h, t0, n = system.step, system.start_time, int(round((system.stop_time - system.start_time) / system.step))
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         for k in range(n):
             t = t0 + k * h
             C.set_real(cv, P.get_real(pv))
@@ -98,16 +104,63 @@ def time_slaves_direct(system, repeat: int) -> list[tuple[float, int]]:
             P.do_step(t, h)
             D.do_step(t, h)
             R.do_step(t, h)
-        out.append((time.perf_counter() - w0, n))
+        out.append((time.perf_counter() - w0, time.process_time() - c0, n))
     return out
 
 
+def time_cli(scenario: str, stop_time: float | None, repeat: int) -> list[tuple[float, float, int]]:
+    """``python -m cosim run SCENARIO`` in a child process, as a user runs it:
+    the interpreter's start, the imports, the run, results.csv, summary.json
+    and the figures.  CPU time from ``RUSAGE_CHILDREN`` (user + system)."""
+    import resource
+    import subprocess
+    import tempfile
+
+    cmd = [sys.executable, "-m", "cosim", "run", scenario]
+    if stop_time is not None:
+        cmd += ["--set", f"system.stop_time={stop_time}"]
+    out = []
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="paper_speed_cli_") as tmp:
+            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            w0 = time.perf_counter()
+            subprocess.run(cmd + ["--out", str(Path(tmp) / "out")], cwd=ROOT, check=True,
+                           stdout=subprocess.DEVNULL)
+            wall = time.perf_counter() - w0
+            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+        out.append((wall, cpu, 0))
+    return out
+
+
+def time_outputs(system, repeat: int) -> dict[str, list[tuple[float, float]]]:
+    """(wall, CPU) [s] of each part of what ``cosim run`` does after the
+    loop, in this process: results.csv, and summary.json with the figures."""
+    import tempfile
+
+    from cosim.cli import write_outputs
+
+    r = run(system)
+    parts: dict[str, list[tuple[float, float]]] = {"results.csv": [], "summary.json + figures": []}
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="paper_speed_out_") as tmp:
+            for label, call in (("results.csv", lambda: r.write_csv(Path(tmp) / "results.csv")),
+                                ("summary.json + figures", lambda: write_outputs(r, system, Path(tmp)))):
+                w0, c0 = time.perf_counter(), time.process_time()
+                call()
+                parts[label].append((time.perf_counter() - w0, time.process_time() - c0))
+    return parts
+
+
 def report(label: str, runs, sim_time: float) -> float:
-    us = statistics.median(w / n * 1e6 for w, n in runs)
-    wall = statistics.median(w for w, _ in runs)
-    print(f"{label:34s} {us:8.1f} us/step   {sim_time / wall:7.1f}x real time   "
-          f"(median of {len(runs)}: {', '.join(f'{w:.2f}' for w, _ in runs)} s)")
-    return us
+    """Print the medians of one variant; return its CPU us per macro-step
+    (the figure compared, since other jobs may share the cores)."""
+    us = statistics.median(w / n * 1e6 for w, _, n in runs)
+    cpu = statistics.median(c / n * 1e6 for _, c, n in runs)
+    wall = statistics.median(w for w, _, _ in runs)
+    print(f"{label:34s} {cpu:8.1f} us/step CPU {us:8.1f} wall   {sim_time / wall:7.1f}x real time   "
+          f"(median of {len(runs)}: {', '.join(f'{w:.2f}' for w, _, _ in runs)} s wall)")
+    return cpu
 
 
 def main(argv=None) -> int:
@@ -117,6 +170,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--jacobi", action="store_true", help="also time the Jacobi co-simulation")
     ap.add_argument("--profile", action="store_true", help="cProfile one co-simulation run")
+    ap.add_argument("--no-cli", action="store_true", help="skip the whole-CLI runs (python -m cosim run)")
     args = ap.parse_args(argv)
     ensure_built()
     system = load_system(SCENARIOS / f"{args.scenario}.toml", fmu_dir=ensure_built())
@@ -127,7 +181,18 @@ def main(argv=None) -> int:
           f"({int(round(sim / system.step))} macro-steps), recording every {system.output_interval} s")
     co = report(f"co-simulation ({system.algorithm})", time_cosim(system, args.repeat), sim)
     mono = report("monolithic loop (same core)", time_mono(system, args.repeat), sim)
-    print(f"{'ratio co-simulation / monolithic':34s} {co / mono:8.2f}")
+    print(f"{'ratio co-simulation / monolithic':34s} {co / mono:8.2f}   (CPU)")
+    if not args.no_cli:
+        n = int(round(sim / system.step))
+        cli = time_cli(args.scenario, args.stop_time, args.repeat)
+        cpu = statistics.median(c for _, c, _ in cli)
+        wall = statistics.median(w for w, _, _ in cli)
+        print(f"{'python -m cosim run ' + args.scenario:34s} {cpu / n * 1e6:8.1f} us/step CPU {wall / n * 1e6:8.1f} "
+              f"wall   ({cpu:.2f} s CPU, {wall:.2f} s wall: start, imports, run, CSV, summary, figures)")
+        print(f"{'ratio CLI / monolithic':34s} {cpu / n * 1e6 / mono:8.2f}   (CPU; target <= 2.5)")
+        for label, ts in time_outputs(system, args.repeat).items():
+            print(f"  of which {label:24s} {statistics.median(c for _, c in ts):6.2f} s CPU "
+                  f"{statistics.median(w for w, _ in ts):6.2f} s wall")
     if system.algorithm == "gauss-seidel":
         direct = report("slave classes called directly", time_slaves_direct(system, args.repeat), sim)
         print(f"  of the {co - mono:.1f} us/step above the monolithic loop: slave layer {direct - mono:.1f}, "
