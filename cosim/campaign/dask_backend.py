@@ -12,10 +12,13 @@ which Dask removes when the worker closes.  Workers must have this package insta
 records the parent's).  Start a cluster on other machines with::
 
     dask scheduler                      # on one machine; prints tcp://HOST:8786
-    dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1   # on each worker machine
+    DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False \
+        dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1   # on each worker machine
 
 ``--nthreads 1``: pythonfmu FMUs share one interpreter per process, so a
-worker process runs one run at a time (docs/facts.md §4).
+worker process runs one run at a time (docs/facts.md §4).  The profiler
+off: Dask's statistical profiler interrupts the run every 10 ms for a
+profile nobody reads (:data:`WORKER_CONFIG`).
 """
 
 from __future__ import annotations
@@ -29,6 +32,17 @@ from typing import Any, Callable, Mapping
 __all__ = ["execute_on_dask", "run_on_worker"]
 
 _LOCAL: dict[str, str] = {}
+#: The last shipped mapping seen by this process and its folder: the worker
+#: hands every task the same object, so its content is hashed once, not per run.
+_LAST: list[Any] = [None, None]
+
+#: Dask settings of the workers a campaign starts (``--dask local``).  The
+#: statistical profiler samples the running task's stack every 10 ms from a
+#: second thread, which takes the interpreter lock from the run each time
+#: (pythonfmu's C bridge drops and retakes it on every FMI call); a campaign
+#: never reads that profile.  A cluster started by hand takes the same
+#: setting from ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``.
+WORKER_CONFIG: dict[str, Any] = {"distributed.worker.profile.enabled": False}
 
 
 def _use_worker_scratch() -> None:
@@ -49,6 +63,8 @@ def _use_worker_scratch() -> None:
 def _local_fmu_dir(fmus: Mapping[str, bytes]) -> str:
     """This worker process's copy of the FMUs (written once per content)."""
     _use_worker_scratch()
+    if _LAST[0] is fmus and os.path.isdir(_LAST[1]):
+        return _LAST[1]
     key = hashlib.sha256(b"".join(hashlib.sha256(v).digest() for _, v in sorted(fmus.items()))).hexdigest()[:16]
     d = _LOCAL.get(key)
     if d is None or not os.path.isdir(d):
@@ -59,6 +75,7 @@ def _local_fmu_dir(fmus: Mapping[str, bytes]) -> str:
                 f.write(data)
             os.replace(tmp, os.path.join(d, name))
         _LOCAL[key] = d
+    _LAST[:] = [fmus, d]
     return d
 
 
@@ -100,8 +117,11 @@ def execute_on_dask(tasks: list[dict[str, Any]], address: str, workers: int,
     quiet.setLevel(logging.WARNING)  # the cluster's INFO chatter is not the campaign's
     cluster = None
     if address == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.WARNING)
+        import dask
+
+        with dask.config.set(WORKER_CONFIG):  # the nannies pass it on to the worker processes
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.WARNING)
         client = Client(cluster)
     else:
         client = Client(address)
