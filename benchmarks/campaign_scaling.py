@@ -42,17 +42,20 @@ sys.path.insert(0, str(Path(_ROOT).resolve() if _ROOT else Path(__file__).resolv
 from cosim import campaign as C  # noqa: E402
 
 
-def _cpu() -> float:
-    """CPU seconds of this process and of its finished children (the pool's
-    workers, a LocalCluster's worker processes), user + system."""
+def _cpu() -> tuple[float, float]:
+    """CPU seconds (user + system) of this process and of its finished children
+    (the pool's workers, a LocalCluster's worker processes)."""
     me, ch = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
+    return me.ru_utime + me.ru_stime, ch.ru_utime + ch.ru_stime
 
 
 def _one(spec, out: Path, dask: str | None) -> tuple[float, float, list[dict]]:
-    t0, c0 = time.perf_counter(), _cpu()
+    t0, (p0, c0) = time.perf_counter(), _cpu()
     res = C.run_campaign(spec, out, overwrite=True, dask=dask)
-    return time.perf_counter() - t0, _cpu() - c0, res.rows
+    p1, c1 = _cpu()
+    print(f"  CPU: parent (spec, build check, reports{', scheduler' if dask else ''}) {p1 - p0:.1f} s, "
+          f"workers {c1 - c0:.1f} s = {(c1 - c0) / len(res.rows):.2f} s per run", flush=True)
+    return time.perf_counter() - t0, (p1 - p0) + (c1 - c0), res.rows
 
 
 def _setup_split(rows: list[dict]) -> tuple[float, float]:
