@@ -51,7 +51,6 @@ def _generic_outputs(result: Any, system: Any, out: Path, failure: dict | None) 
     summary = generic_summary(result, res, failure)
     summary["versions"] = versions()
     _remove_stale_figures(out)
-    drawn = []
     names = set(result.data.dtype.names or ())
     outputs = {c: [f"{c}.{v.name}" for v in res.descriptions[c].modelVariables
                    if v.causality == "output" and f"{c}.{v.name}" in names]

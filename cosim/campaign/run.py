@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import numpy as np
+
 from ..analysis.exits import CHANNELS
 from ..analysis.metrics import funnel_row
 from ..analysis.records import versions
