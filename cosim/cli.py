@@ -98,7 +98,7 @@ def failure_record(exc) -> dict:
     msgs = [str(m) for m in exc.messages[-10:]]
     return {"component": exc.component, "call": exc.call, "time": exc.time,
             "status": status_name(exc.status), "detail": exc.detail or None, "messages": msgs,
-            "message": str(exc)}
+            "message": str(exc), **({"crash": exc.crash} if getattr(exc, "crash", None) else {})}
 
 
 def write_outputs(result, system, out: Path, failure: dict | None = None) -> dict:
@@ -119,7 +119,7 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
         extra["failure"] = failure
     if result.interrupted:
         extra["interrupted"] = {"reason": result.interrupted, "time_reached": result.time_reached,
-                                "macro_steps": result.steps}
+                                "macro_steps": result.steps, "in_call": result.in_call}
     summary = summarize(result.data, cp, controller=cname, wall_time=result.wall_time,
                         steps=result.steps, extra=extra)
     write_json(out / "summary.json", summary)
@@ -146,6 +146,19 @@ def write_outputs(result, system, out: Path, failure: dict | None = None) -> dic
     return summary
 
 
+def seconds(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number of seconds (e.g. 60)")
+    return v
+
+
 def cmd_run(args) -> int:
     from .build import ensure_built
     from .engine.io import DirectoryLock, check_writable
@@ -163,7 +176,8 @@ def cmd_run(args) -> int:
     with DirectoryLock(out, f"cosim run {system.name}"), stop_on_signals(halt):
         ensure_built()
         try:
-            result = run(system, out_dir=out, progress=bar, halt=halt)
+            result = run(system, out_dir=out, progress=bar, halt=halt, supervise=not args.in_process,
+                         call_timeout=args.call_timeout)
         except CosimError as exc:
             bar.close()
             print(f"cosim: run failed: {exc}", file=sys.stderr)
@@ -175,7 +189,9 @@ def cmd_run(args) -> int:
         bar.close()
         summary = write_outputs(result, system, out)
     if result.interrupted:
-        print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s; the "
+        c = result.in_call
+        inside = f" while {c['component']} was inside {c['call']} (it did not return; stopped)" if c else ""
+        print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s{inside}; the "
               f"{len(result.data)} rows recorded so far are in {out} (summary.json marks the run as "
               f"interrupted)", file=sys.stderr)
         return EXIT_STATUS.get(result.interrupted, 1)
@@ -279,6 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"))
     r.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE", help="override a parameter (repeatable)")
     r.add_argument("--out", help="output directory (default: <home>/runs/<name>)")
+    r.add_argument("--call-timeout", type=seconds, metavar="S",
+                   help="fail the run when one FMI call takes longer than S seconds (default: no limit)")
+    r.add_argument("--in-process", action="store_true",
+                   help="run the FMUs in this process, not in a supervised child: slightly faster, but a crash "
+                        "or hang of an FMU's native code loses the run (README, 'Off the happy path')")
     r.set_defaults(func=cmd_run)
     sub.add_parser("list", help="list the built-in scenarios").set_defaults(func=cmd_list)
     i = sub.add_parser("info", help="show an FMU's variables with units")

@@ -71,6 +71,8 @@ reported as an FMU failure.
 from __future__ import annotations
 
 import logging
+import math
+import pickle
 import time
 from ctypes import c_double, c_int, c_uint, c_void_p
 from pathlib import Path
@@ -85,6 +87,8 @@ from .codegen import generate
 from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order
 from .recording import Result
+from . import supervise as _sup
+from .supervise import Board, SharedHalt
 
 __all__ = ["run", "Result", "CosimError", "execution_order", "initialization_order", "loop_source", "Halt",
            "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES"]
@@ -102,8 +106,11 @@ OUTPUT_FILES = ("results.csv", "system.toml")
 class Master:
     """One run: load, initialize, step, tear down (see the module docstring)."""
 
-    def __init__(self, plan: Plan, sink: LogSink, halt: Halt | None = None):
+    def __init__(self, plan: Plan, sink: LogSink, halt: Any = None, board: Board | None = None,
+                 unzipped: dict[str, str] | None = None):
         self.plan = plan
+        self.board = board
+        self.unzipped = unzipped or {}
         self.res = plan.res
         self.system = plan.system
         self.sink = sink
@@ -126,6 +133,8 @@ class Master:
     def _call(self, u: Unit, call: str, t: float, *args) -> None:
         """``call`` on ``u`` at the checked level: a status worse than warning, or an error logged
         during it, fails."""
+        if self.board is not None:
+            self.board.publish(u.index, call)
         try:
             u.inst.checked_call(call, *args, time=t)
         except CosimError as exc:
@@ -134,9 +143,15 @@ class Master:
             raise
 
     def load(self) -> None:
+        board = self.board
         for u in self.units:
             try:
-                u.inst = fmi.Library2(extracted_fmu(u.path), u.md).instantiate(u.name, self.sink)
+                if board is not None:
+                    board.publish(u.index, "load")
+                lib = fmi.Library2(self.unzipped.get(u.name) or extracted_fmu(u.path), u.md)
+                if board is not None:
+                    board.publish(u.index, "fmi2Instantiate")
+                u.inst = lib.instantiate(u.name, self.sink)
             except FmuUnreadable as exc:
                 raise self._fail(u, "load", self.t0, None, str(exc)) from exc
             except LoadError as exc:
@@ -209,8 +224,13 @@ class Master:
         self.rows_done = 1
 
     def build_loop(self) -> str:
-        bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.units}
-        self.loop_code = generate(self.plan, bindings, self.halt)
+        board = self.board
+        if board is None:
+            bindings = {u.name: (u.inst.ptr, u.inst.fn) for u in self.units}
+            self.loop_code = generate(self.plan, bindings, self.halt)
+        else:
+            bindings = {u.name: (u.inst.ptr, board.publishing(u.index, u.inst.fn)) for u in self.units}
+            self.loop_code = generate(self.plan, bindings, self.halt, board.tv)
         return self.loop_code.source
 
     # -- the loop driver
@@ -281,7 +301,11 @@ class Master:
                 u.inst = None
                 continue
             try:
+                if self.board is not None:
+                    self.board.publish(u.index, "fmi2Terminate")
                 st = inst.terminate() if u.exited and u.failed is None else None
+                if self.board is not None:
+                    self.board.publish(u.index, "fmi2FreeInstance")
                 inst.free()
                 if st is not None and st > 1:
                     u.failed = st
@@ -325,9 +349,144 @@ def write_outputs(result: Result, out_dir: Union[str, Path]) -> None:
     write_text(out / "system.toml", dump_system(result.system))
 
 
+def _in_process(plan: Plan, halt: Any, progress, wall0: float):
+    """The run in this process: ``(result, error, teardown error)``."""
+    timings: dict[str, float] = {}
+    with LogSink() as sink:
+        master = Master(plan, sink, halt)
+        error: BaseException | None = None
+        try:
+            master.load()
+            master.build_loop()
+            master.initialize()
+            t1 = time.perf_counter()
+            timings["setup"] = t1 - wall0
+            master.loop(progress, wall0)
+            timings["loop"] = time.perf_counter() - t1
+        except BaseException as exc:
+            error = exc
+        t2 = time.perf_counter()
+        term_error = master.teardown(normal=error is None)
+        timings["teardown"] = time.perf_counter() - t2
+        timings.setdefault("setup", t2 - wall0)
+        result = master.result(time.perf_counter() - wall0, timings)
+    return result, error, term_error
+
+
+def _pack(exc: BaseException | None) -> Any:
+    """An exception of the child as something the parent can unpickle."""
+    if exc is None:
+        return None
+    if isinstance(exc, CosimError):
+        return ("cosim", (exc.component, exc.call, exc.time, exc.status, exc.detail))
+    try:
+        pickle.dumps(exc)
+        return ("exc", exc)
+    except Exception:
+        return ("exc", RuntimeError(f"{type(exc).__name__}: {exc}"))
+
+
+def _unpack(packed: Any, messages: dict) -> BaseException | None:
+    if packed is None:
+        return None
+    kind, val = packed
+    if kind == "cosim":
+        comp, call, t, status, detail = val
+        return CosimError(comp, call, t, status, messages.get(comp, []), detail)
+    return val
+
+
+def _supervised(plan: Plan, halt: Any, progress, wall0: float, call_timeout: float | None):
+    """The run with its FMUs in a supervised child (:mod:`.supervise`): ``(result, error, teardown error)``."""
+    unzipped: dict[str, str] = {}
+    for u in plan.units:  # extracted here, so that this process removes the folders whatever the child does
+        try:
+            unzipped[u.name] = extracted_fmu(u.path)
+        except FmuUnreadable:
+            pass  # the child fails on it with the in-process message
+    plan.recording.share()
+    board = Board([u.name for u in plan.units])
+    board.tv.value = plan.t0
+
+    def child(send: Callable[[str, Any], None]) -> None:
+        timings: dict[str, float] = {}
+        with LogSink() as sink:
+            master = Master(plan, sink, SharedHalt(board), board, unzipped)
+            error: BaseException | None = None
+            try:
+                master.load()
+                board.phase = _sup.INIT
+                master.build_loop()
+                master.initialize()
+                t1 = time.perf_counter()
+                timings["setup"] = t1 - wall0
+                board.phase = _sup.LOOP
+                master.loop(progress, wall0)
+                timings["loop"] = time.perf_counter() - t1
+            except BaseException as exc:
+                error = exc
+            timings.setdefault("setup", time.perf_counter() - wall0)
+
+            def messages() -> dict:
+                return {u.name: sink.of(u.name) for u in plan.units}
+
+            send("loop", {"rows": master.rows_done, "steps": master.steps_done, "interrupted": master.interrupted,
+                          "error": _pack(error), "messages": messages(), "timings": dict(timings)})
+            board.phase = _sup.TEARDOWN
+            t2 = time.perf_counter()
+            term_error = master.teardown(normal=error is None)
+            timings["teardown"] = time.perf_counter() - t2
+            board.ints[0] = -1
+            board.phase = _sup.DONE
+            send("end", {"error": _pack(term_error), "messages": messages(), "timings": timings})
+
+    sv = _sup.supervise(board, halt, call_timeout, child)
+    warnings = list(plan.warnings)
+    loop, end = sv.frames.get("loop"), sv.frames.get("end")
+    error: BaseException | None = None
+    term_error: BaseException | None = None
+    interrupted, in_call = None, None
+    if loop is not None:  # the run itself ended normally (done, failed or stopped); teardown maybe not
+        rows, steps, interrupted = loop["rows"], loop["steps"], loop["interrupted"]
+        messages, timings = loop["messages"], loop["timings"]
+        error = _unpack(loop["error"], messages)
+        if end is not None:
+            messages, timings = end["messages"], end["timings"]
+            term_error = _unpack(end["error"], messages)
+        if not sv.clean:
+            kept = "the results are complete" if error is None and interrupted is None else \
+                "the rows recorded are kept"
+            text = (f"{sv.component or 'an FMU'}: {sv.call or 'teardown'} at the end of the run: {sv.how()}; "
+                    f"{kept}")
+            log.warning("%s", text)
+            warnings.append(text)
+    else:  # the child ended, or was killed, inside load, initialization or the loop
+        messages, timings = {}, {"setup": time.perf_counter() - wall0}
+        steps = rows = 0
+        t = plan.t0
+        if sv.phase >= _sup.LOOP:
+            steps = max(0, int(round((sv.time - plan.t0) / plan.h)))
+            rows = min(steps // plan.m + 1, plan.n_rows)
+            t = sv.time
+        comp = sv.component or plan.units[0].name
+        call = sv.call or "load"
+        if sv.killed == "halt":
+            interrupted = getattr(halt, "reason", None) or "halt"
+            in_call = {"component": comp, "call": call, "time": t}
+        else:
+            error = CosimError(comp, call, t, None, [], sv.how())
+            error.crash = {"signal": sv.signal_name, "exit_code": sv.exit_code, "killed": sv.killed,
+                           "call_timeout": call_timeout if sv.killed == "timeout" else None}
+    data = plan.recording.rows(rows, plan.t0, plan.h, plan.m)
+    result = Result(plan.system, data, time.perf_counter() - wall0, steps, messages, warnings, timings,
+                    list(plan.order), interrupted=interrupted, in_call=in_call)
+    return result, error, term_error
+
+
 def run(system: System, out_dir: Union[str, Path, None] = None,
         progress: Callable[[float, float], None] | None = None, *, halt: Halt | None = None,
-        max_steps: int | None = None, max_record_bytes: int | None = None) -> Result:
+        max_steps: int | None = None, max_record_bytes: int | None = None, supervise: bool = False,
+        call_timeout: float | None = None) -> Result:
     """Run a co-simulation.
 
     Parameters
@@ -344,9 +503,20 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         and at the end; ``t_sim`` [s] simulated, ``t_wall`` [s] elapsed.
     halt
         Looked at before every macro-step: once ``halt.request(reason)`` was
-        called, the run stops there (``Result.interrupted``).
+        called, the run stops there (``Result.interrupted``).  Supervised, a
+        run whose FMU does not come back from its call within
+        :data:`.supervise.GRACE` seconds is stopped inside it
+        (``Result.in_call`` names the call).
     max_steps, max_record_bytes
         Bounds (module docstring); None: the environment or the defaults.
+    supervise
+        Run the FMUs in a supervised child process (:mod:`.supervise`): a
+        crash (SIGSEGV, abort, exit) of foreign code becomes a
+        :class:`CosimError` naming the component, the call, the time and the
+        signal or exit status, with the rows up to the last completed step.
+    call_timeout
+        Seconds an FMI call may take [s] before the run fails naming it
+        (implies ``supervise``); None: no limit.
 
     Returns
     -------
@@ -361,6 +531,15 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
     CosimError
         If an FMU fails; ``.result`` holds the partial result.
     """
+    if call_timeout is not None:
+        if isinstance(call_timeout, bool) or not isinstance(call_timeout, (int, float)) or \
+                not math.isfinite(call_timeout) or call_timeout <= 0:
+            raise ValueError(f"call_timeout = {call_timeout!r} must be a positive number of seconds, or None")
+        supervise = True
+    if supervise and not _sup.available():
+        if call_timeout is not None:
+            raise ValueError("call_timeout needs a supervised run, which needs os.fork (POSIX); use call_timeout=None")
+        supervise = False
     wall0 = time.perf_counter()
     res = _resolved(system)
     plan = Plan(res, max_steps=max_steps, max_record_bytes=max_record_bytes)
@@ -369,28 +548,12 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         check_writable(out_dir, OUTPUT_FILES)
         lock = DirectoryLock(out_dir, f"cosim run {system.name}").acquire()
     try:
-        timings: dict[str, float] = {}
-        with LogSink() as sink:
-            master = Master(plan, sink, halt)
-            for w in plan.warnings:
-                log.info("%s", w)
-            error: BaseException | None = None
-            try:
-                master.load()
-                master.build_loop()
-                master.initialize()
-                t1 = time.perf_counter()
-                timings["setup"] = t1 - wall0
-                master.loop(progress, wall0)
-                timings["loop"] = time.perf_counter() - t1
-            except BaseException as exc:
-                error = exc
-            t2 = time.perf_counter()
-            term_error = master.teardown(normal=error is None)
-            timings["teardown"] = time.perf_counter() - t2
-            timings.setdefault("setup", t2 - wall0)
-            wall = time.perf_counter() - wall0
-            result = master.result(wall, timings)
+        for w in plan.warnings:
+            log.info("%s", w)
+        if supervise:
+            result, error, term_error = _supervised(plan, halt, progress, wall0, call_timeout)
+        else:
+            result, error, term_error = _in_process(plan, halt, progress, wall0)
         if out_dir is not None:
             write_outputs(result, out_dir)
     finally:

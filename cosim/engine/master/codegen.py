@@ -78,15 +78,18 @@ class Loop:
         self.tv, self.halt, self.source = tv, halt, source
 
 
-def generate(plan, bindings: Bindings, halt: Halt | None = None) -> Loop:
-    """Generate and compile the loop of ``plan`` with ``bindings``."""
+def generate(plan, bindings: Bindings, halt: Halt | None = None, tv: c_double | None = None) -> Loop:
+    """Generate and compile the loop of ``plan`` with ``bindings``; ``tv``: the ``c_double`` to keep the
+    current communication point in (a shared one lets a supervisor read it; default a new one)."""
     name = _Names()
     ns = name.ns
     units = plan.units
     rec = plan.recording
     ui = {u.name: i for i, u in enumerate(units)}
     halt = halt if halt is not None else Halt()
-    tv = c_double(plan.t0)
+    if tv is None:
+        tv = c_double(plan.t0)
+    tv.value = plan.t0
     for nm, obj in (("tv", tv), ("hv", c_double(plan.h)), ("yes", c_int(1)), ("t0", plan.t0), ("h", plan.h),
                     ("m", plan.m), ("n_rows", plan.n_rows), ("raw", rec.raw), ("bst", rec.bstage),
                     ("halt", halt)):

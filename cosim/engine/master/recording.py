@@ -105,10 +105,24 @@ class Recording:
                 nb = cnt * buf.itemsize
                 self.row_copies.append((slice(dst, dst + nb), buf.bytes[pos * buf.itemsize:pos * buf.itemsize + nb]))
 
+    def share(self) -> None:
+        """Move the rows into anonymous shared memory, so that a forked child's rows are the parent's
+        (:mod:`.supervise`); call before the loop is generated and before the fork."""
+        import mmap
+
+        nb = self.n_rows * self.dtype.itemsize
+        ns = self.bstage.nbytes
+        self._shm = mmap.mmap(-1, max(1, nb + ns))
+        self.data = np.frombuffer(self._shm, dtype=self.dtype, count=self.n_rows)
+        self.raw = self.data.view(np.uint8).reshape(self.n_rows, self.dtype.itemsize)
+        if ns:
+            self.bstage = np.frombuffer(self._shm, dtype=np.int32, count=self.bstage.size,
+                                        offset=nb).reshape(self.bstage.shape)
+
     def rows(self, rows: int, t0: float, h: float, m: int) -> np.ndarray:
         """The first ``rows`` rows, with the time column and the Booleans filled in."""
         data = self.data[:rows]
-        if rows < self.n_rows:
+        if rows < self.n_rows or not data.flags.writeable or getattr(self, "_shm", None) is not None:
             data = data.copy()
         data["time"] = t0 + (np.arange(rows, dtype=np.int64) * m) * h
         for j, name in enumerate(self.bool_cols):
@@ -142,6 +156,9 @@ class Result:
         None for a run that went to its stop time or failed; else the reason
         it was stopped early on request (e.g. ``"SIGTERM"``), with
         ``steps`` the macro-steps done.
+    in_call
+        For a run interrupted while an FMU was inside a call that did not
+        return (supervised runs only): ``{"component", "call", "time"}``.
     """
 
     system: Any = field(repr=False)
@@ -153,6 +170,7 @@ class Result:
     timings: dict[str, float] = field(default_factory=dict)
     order: list[str] = field(default_factory=list)
     interrupted: str | None = None
+    in_call: dict[str, Any] | None = None
 
     @property
     def real_time_factor(self) -> float:
