@@ -2,7 +2,7 @@
 """Speed of the paper scenario: co-simulation of the four FMUs vs a
 monolithic pure-Python loop of the same closed loop, in one process.
 
-    python benchmarks/paper_speed.py [--stop-time 200] [--repeat 3] [--jacobi] [--profile]
+    python benchmarks/paper_speed.py [--stop-time 200] [--repeat 3] [--jacobi] [--profile] [--supervised]
 
 Prints, for each variant, the median over ``--repeat`` runs of the
 microseconds per macro-step and the real-time factor, and the ratio
@@ -102,6 +102,32 @@ def time_slaves_direct(system, repeat: int) -> list[tuple[float, int]]:
     return out
 
 
+def time_supervision(system, repeat: int) -> None:
+    """In process vs supervised (``run(..., supervise=True)``: the FMUs in a forked child that
+    publishes every FMI call), alternated so that a change of the machine's load hits both alike.
+    Prints the median loop time per macro-step of each, the median of the paired differences, and
+    the fixed cost (wall time minus loop time: fork, pipe, copying the rows back)."""
+    pairs = []
+    for _ in range(repeat):
+        a = run(system)
+        b = run(system, supervise=True)
+        pairs.append((a, b))
+    n = pairs[0][0].steps
+
+    def us(r) -> float:
+        return r.timings["loop"] / n * 1e6
+
+    ia, sb = [us(a) for a, _ in pairs], [us(b) for _, b in pairs]
+    diff = statistics.median(y - x for x, y in zip(ia, sb))
+    fixed = [(r.wall_time - r.timings["loop"]) for pair in pairs for r in pair]
+    print(f"{'loop in process':34s} {statistics.median(ia):8.1f} us/step   ({', '.join(f'{x:.1f}' for x in ia)})")
+    print(f"{'loop supervised':34s} {statistics.median(sb):8.1f} us/step   ({', '.join(f'{x:.1f}' for x in sb)})")
+    print(f"{'supervised - in process (paired)':34s} {diff:8.2f} us/step   "
+          f"({100 * diff / statistics.median(ia):.1f} %)")
+    print(f"{'outside the loop, in process':34s} {statistics.median(fixed[0::2]):8.3f} s")
+    print(f"{'outside the loop, supervised':34s} {statistics.median(fixed[1::2]):8.3f} s")
+
+
 def report(label: str, runs, sim_time: float) -> float:
     us = statistics.median(w / n * 1e6 for w, n in runs)
     wall = statistics.median(w for w, _ in runs)
@@ -117,6 +143,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--jacobi", action="store_true", help="also time the Jacobi co-simulation")
     ap.add_argument("--profile", action="store_true", help="cProfile one co-simulation run")
+    ap.add_argument("--supervised", action="store_true",
+                    help="only: in-process vs supervised runs, alternated (the cost of surviving crashes)")
     args = ap.parse_args(argv)
     ensure_built()
     system = load_system(SCENARIOS / f"{args.scenario}.toml", fmu_dir=ensure_built())
@@ -125,6 +153,9 @@ def main(argv=None) -> int:
     sim = system.stop_time - system.start_time
     print(f"scenario {system.name}: {sim:g} s at h = {system.step:g} s "
           f"({int(round(sim / system.step))} macro-steps), recording every {system.output_interval} s")
+    if args.supervised:
+        time_supervision(system, args.repeat)
+        return 0
     co = report(f"co-simulation ({system.algorithm})", time_cosim(system, args.repeat), sim)
     mono = report("monolithic loop (same core)", time_mono(system, args.repeat), sim)
     print(f"{'ratio co-simulation / monolithic':34s} {co / mono:8.2f}")

@@ -144,7 +144,7 @@ def test_a_call_that_does_not_return_fails_after_the_call_timeout(env, tmp_path,
     assert (f["component"], f["call"], f["time"]) == ("bad", "fmi2DoStep", pytest.approx(T_FAIL))
     assert f["crash"]["killed"] == "timeout" and f["crash"]["call_timeout"] == 2
     rows_up_to_the_failing_step(d)
-    assert took < 100  # the 2 s, plus a loaded machine's start-up and figures; never the 100 s simulated
+    assert took < 100  # the 2 s, plus start-up and figures on a loaded machine
 
 
 @pytest.mark.parametrize("bad", ["0", "-1", "nan", "inf", "soon"])

@@ -164,7 +164,7 @@ def _worker(task: dict[str, Any]) -> dict[str, Any]:
     ``Result`` is returned as ``row["_result"]``.
     """
     from ..engine.errors import CosimError, SystemDescriptionError
-    from ..engine.master import run
+    from ..engine.master import batch_call_timeout, run
 
     t0 = time.perf_counter()
     if task.get("_test_exit") is not None:  # test hook: a worker that dies (tests/test_campaign.py)
@@ -175,7 +175,7 @@ def _worker(task: dict[str, Any]) -> dict[str, Any]:
         system, m = _prepare(task)
         cp = dict(system.component(ctrl).parameters)
         try:
-            result = run(system)
+            result = run(system, call_timeout=batch_call_timeout())
             error = None
         except CosimError as exc:
             result, error = exc.result, exc

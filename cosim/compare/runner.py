@@ -94,14 +94,14 @@ def run_controller(system: System, key: str, out_dir: Path | None = None) -> Con
     FMU failure is caught: the run keeps its partial recording and the failure.
     """
     from ..engine.errors import CosimError
-    from ..engine.master import run
+    from ..engine.master import batch_call_timeout, run
 
     sys_k = swap_controller(system, CONTROLLERS[key])
     roles = roles_of(sys_k)
     t0 = time.perf_counter()
     failure = None
     try:
-        res = run(sys_k, out_dir=out_dir)
+        res = run(sys_k, out_dir=out_dir, call_timeout=batch_call_timeout())
     except CosimError as exc:
         failure = {"component": exc.component, "call": exc.call, "time": exc.time,
                    "message": str(exc).splitlines()[0][:500]}

@@ -393,11 +393,11 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
 
     t0 = time.perf_counter()
     try:
-        from ..engine.master import run
+        from ..engine.master import batch_call_timeout, run
 
         system, roles = _load(spec.scenario, fmu_dir, overrides)
         try:
-            result = run(system)
+            result = run(system, call_timeout=batch_call_timeout())
             exc = None
         except CosimError as e:
             result, exc = e.result, e

@@ -66,6 +66,21 @@ Interrupts
 are terminated and freed, everything recorded so far is returned (and
 written), and ``Result.interrupted`` holds the reason.  An interrupt is never
 reported as an FMU failure.
+
+Supervision
+-----------
+``run(..., supervise=True)`` (the CLI's ``run`` default) or a ``call_timeout``
+runs the FMUs in a forked child (:mod:`.supervise`) that publishes the call in
+progress before each FMI call and records into shared memory.  A crash of
+foreign code (SIGSEGV, ``abort()``, ``exit()``) or a call longer than
+``call_timeout`` becomes a :class:`CosimError` naming the component, the call,
+the time and the signal or exit status (``.crash``), with the rows up to the
+last completed step; a stop request that the child cannot honour because an
+FMU never returns from its call kills the child after
+:data:`.supervise.GRACE` seconds (``Result.in_call`` names the call).  A crash
+in teardown after a complete run is a warning: the result is complete.  What
+is lost with a crash: the FMUs' log messages of that run.  Batch runs
+(campaign, compare, verify) use :func:`batch_call_timeout`.
 """
 
 from __future__ import annotations
@@ -88,10 +103,11 @@ from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order
 from .recording import Result
 from . import supervise as _sup
-from .supervise import Board, SharedHalt
+from .supervise import BATCH_CALL_TIMEOUT, Board, SharedHalt, batch_call_timeout
 
 __all__ = ["run", "Result", "CosimError", "execution_order", "initialization_order", "loop_source", "Halt",
-           "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES"]
+           "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES",
+           "BATCH_CALL_TIMEOUT", "batch_call_timeout"]
 
 log = logging.getLogger(__name__)
 
