@@ -64,21 +64,20 @@ def cosim(env, *args, timeout=180):
                           env=env, timeout=timeout)
 
 
-@pytest.mark.parametrize("model, how", [("Segv2", "killed by SIGSEGV"), ("Abort2", "killed by SIGABRT"),
+@pytest.mark.parametrize("model, how", [("Segv2", "was killed by SIGSEGV"), ("Abort2", "was killed by SIGABRT"),
                                         ("ExitStep2", "exited with status 3")])
 def test_a_crash_in_do_step_keeps_the_rows_and_names_the_call_and_the_signal(env, tmp_path, cfmu_fmus, model, how):
     out = tmp_path / "o"
     r = cosim(env, "run", scenario(tmp_path, cfmu_fmus[model]), "--out", out)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr
-    assert f"bad: fmi2DoStep failed at t = {T_FAIL:g} s ({'the process running the FMUs was ' + how}" in r.stderr, \
-        r.stderr
+    assert f"bad: fmi2DoStep failed at t = {T_FAIL:g} s (the process running the FMUs {how})" in r.stderr, r.stderr
     s, d = read(out)
     f = s["failure"]
     assert (f["component"], f["call"], f["time"]) == ("bad", "fmi2DoStep", pytest.approx(T_FAIL))
     assert how in f["detail"] and s["completed"] is False
     crash = f["crash"]
-    if how.startswith("killed by"):
+    if "killed by" in how:
         assert crash["signal"] == how.split()[-1] and crash["exit_code"] is None
     else:
         assert crash["signal"] is None and crash["exit_code"] == 3

@@ -1,34 +1,18 @@
-"""The generated stepping loop.
-
-The loop is Python source generated from a :class:`~.plan.Plan` and the
-callables it binds (:class:`Bindings`), unrolled over the components, with
-every function, value-reference array, value array and numpy view bound as a
-closure variable.  FMI functions are called without ``argtypes`` on
-preconverted ctypes arguments; connections are numpy copies between
-preallocated buffers, or none at all when a destination's inputs are one
-contiguous block of a source's output buffer (the source buffer is then
-passed to the set call directly).  Variables only recorded are read at
-recording points only.
-
-It depends on the plan and on callables, not on FMI objects: the master binds
-the instances' raw FMI functions, :func:`cosim.engine.master.loop_source`
-binds inert stand-ins to show the code.
-
-Each step starts with a look at ``halt.reason`` (:class:`~.halt.Halt`), so
-that a request to stop (a signal) ends the loop at the next macro-step.
-
-The generated functions return None when done, or ``(k, unit index, call,
-status, rows)`` on a status worse than ``fmi2Warning`` (unit index -1, call
-``"halt"``: stopped on request), where ``k`` is the step that failed and
-``rows`` the rows completed.
+"""The fast executor of a :class:`~.schedule.Schedule`: Python source generated
+from the plan's schedule and the FMI functions it binds, unrolled over the
+operations, with every function, value-reference array, value array and numpy
+view a local of a closure; FMI functions are called without ``argtypes`` on
+preconverted ctypes arguments.  It computes what :func:`.execute.interpret`
+computes, to the bit (``tests/test_schedule.py``); ``docs/architecture.md``
+describes both.
 """
 
 from __future__ import annotations
 
 from ctypes import c_double, c_int
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
-from .halt import Halt
+from .execute import Failure, Steps, Stopped, get_buffers
 
 __all__ = ["Bindings", "Loop", "generate"]
 
@@ -54,89 +38,96 @@ class _Names:
 
 
 class Loop:
-    """The generated functions and their source.
+    """The generated function and its source.
 
     Attributes
     ----------
-    advance
-        ``advance(r0, r1)``: the steps of rows ``r0 .. r1 - 1`` (row ``r`` is
-        recorded after step ``r*m - 1``).
-    tail
-        ``tail(k0, k1)``: steps after the last recorded row.
-    copy_row
-        ``copy_row(r)``: copy the current get buffers into row ``r``.
-    tv
-        The ``c_double`` holding the current communication point.
-    halt
-        The :class:`~.halt.Halt` the loop looks at before every macro-step.
+    run
+        ``run(k0, k1)``: macro-steps ``k0 .. k1 - 1`` with the observers called
+        when due; None when done, else a :class:`~.execute.Failure` or
+        :class:`~.execute.Stopped`.
     source
         The generated Python source.
     """
 
-    def __init__(self, advance, tail, copy_row, tv, halt, source):
-        self.advance, self.tail, self.copy_row = advance, tail, copy_row
-        self.tv, self.halt, self.source = tv, halt, source
+    def __init__(self, run: Steps, source: str):
+        self.run, self.source = run, source
 
 
-def generate(plan, bindings: Bindings, halt: Halt | None = None, tv: c_double | None = None) -> Loop:
-    """Generate and compile the loop of ``plan`` with ``bindings``; ``tv``: the ``c_double`` to keep the
-    current communication point in (a shared one lets a supervisor read it; default a new one)."""
+def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), tv: c_double | None = None) -> Loop:
+    """Generate and compile the executor of ``plan.schedule`` with ``bindings`` and ``observers``;
+    ``tv``: the ``c_double`` to keep the current communication point in (a shared one lets a
+    supervisor read it; default a new one).
+
+    The observers' flags are looked at before every macro-step; an observer
+    with an ``inline(name)`` method (the recorder) has its lines inlined at its
+    due steps, the others are called.
+    """
     name = _Names()
     ns = name.ns
-    units = plan.units
-    rec = plan.recording
-    ui = {u.name: i for i, u in enumerate(units)}
-    halt = halt if halt is not None else Halt()
-    if tv is None:
-        tv = c_double(plan.t0)
-    tv.value = plan.t0
-    for nm, obj in (("tv", tv), ("hv", c_double(plan.h)), ("yes", c_int(1)), ("t0", plan.t0), ("h", plan.h),
-                    ("m", plan.m), ("n_rows", plan.n_rows), ("raw", rec.raw), ("bst", rec.bstage),
-                    ("halt", halt)):
+    t0, h = plan.t0, plan.h
+    for nm, obj in (("tv", tv if tv is not None else c_double(t0)), ("yes", c_int(1)), ("t0", t0), ("h", h),
+                    ("Failure", Failure), ("Stopped", Stopped)):
         ns[nm] = obj
 
-    def calls(u, bufs: dict, which: str, ret: str) -> list[str]:
+    def check(u, call: str) -> str:
+        return f"if st > 1: return Failure({u.name!r}, {call!r}, t0 + k * h, st, '', k)"
+
+    def calls(u, bufs, which: str) -> list[str]:
         ptr, fns = bindings[u.name]
         p = name(ptr, "P")
         out = []
-        for kind, b in bufs.items():
+        for b in bufs:
             fname = b.get_name if which == "get" else b.set_name
-            f = name(fns[fname], "F")
-            out += [f"st = {f}({p}, {name(b.vr, 'VR')}, {name(b.nv, 'N')}, {name(b.val, 'V')})",
-                    f"if st > 1: return ({ret}, {ui[u.name]}, {fname!r}, st, r)"]
+            out += [f"st = {name(fns[fname], 'F')}({p}, {name(b.vr, 'VR')}, {name(b.nv, 'N')}, {name(b.val, 'V')})",
+                    check(u, fname)]
         return out
 
-    def sets(u) -> list[str]:
-        out = [f"{name(d, 'D')}[...] = {name(s, 'S')}" for d, s in u.copies]
-        return out + calls(u, u.inp, "set", "k")
+    def op_lines(op) -> list[str]:
+        u = plan.by_name[op.unit]
+        if op.call == "set":
+            return [f"{name(d, 'D')}[...] = {name(s, 'S')}" for d, s in u.copies] + calls(u, u.inp.values(), "set")
+        if op.call == "step":
+            ptr, fns = bindings[u.name]
+            hv = name(c_double(plan.rates[u.name] * h), "H")
+            return [f"st = {name(fns['fmi2DoStep'], 'F')}({name(ptr, 'P')}, tv, {hv}, yes)",
+                    check(u, "fmi2DoStep")]
+        return calls(u, get_buffers(plan, u), "get")
 
-    def dostep(u) -> list[str]:
-        ptr, fns = bindings[u.name]
-        return [f"st = {name(fns['fmi2DoStep'], 'F')}({name(ptr, 'P')}, tv, hv, yes)",
-                f"if st > 1: return (k, {ui[u.name]}, 'fmi2DoStep', st, r)"]
+    flags = [o.flag for o in observers if o.flag is not None]
+    step = [f"if {name(f, 'FLAG')}.reason: return Stopped(k, {name(f, 'FLAG')}.reason)" for f in flags]
+    step.append("tv.value = t0 + k * h")
+    groups: list[tuple[tuple[int, int], list[str]]] = []  # consecutive ops due together share one test
+    for op in plan.schedule.ops:
+        key = (op.every, op.phase) if op.every > 1 else (1, 0)
+        lines = op_lines(op)
+        if groups and groups[-1][0] == key:
+            groups[-1][1].extend(lines)
+        else:
+            groups.append((key, lines))
+    for (every, phase), lines in groups:
+        if every == 1:
+            step += lines
+        elif lines:
+            step.append(f"if k % {every} == {phase}:")
+            step += ["    " + ln for ln in lines]
 
-    step: list[str] = ["if halt.reason: return (k, -1, 'halt', 0, r)", "tv.value = t0 + k * h"]
-    if plan.system.algorithm == "jacobi":
-        for u in units:
-            step += sets(u)
-        for u in units:
-            step += dostep(u)
-        for u in units:
-            step += calls(u, u.conn, "get", "k")
-    else:
-        for uname in plan.order:
-            u = plan.by_name[uname]
-            step += sets(u) + dostep(u) + calls(u, u.conn, "get", "k")
-    record: list[str] = []
-    for u in units:
-        record += calls(u, u.rec, "get", "r * m")
-    copy: list[str] = []
-    if rec.row_copies:
-        copy.append("row = raw[r]")
-        copy += [f"row[{name(sl, 'SL')}] = {name(src, 'RS')}" for sl, src in rec.row_copies]
-    if rec.bool_copies:
-        copy.append("brow = bst[r]")
-        copy += [f"brow[{name(sl, 'SL')}] = {name(src, 'RS')}" for sl, src in rec.bool_copies]
+    # after the steps up to e: the observers due there (e is a multiple of the smallest interval, or k1)
+    due = [o for o in observers if o.interval > 0]
+    after: list[str] = []
+    for o in due:
+        if hasattr(o, "inline"):
+            lines = o.inline(name)
+        else:
+            x = name(o.step_complete, "O")
+            lines = [f"x = {x}(e)",
+                     "if x is not None: return x if isinstance(x, (Failure, Stopped)) else Stopped(e, str(x))"]
+        if o.interval == 1:
+            after += lines
+        else:
+            after.append(f"if e % {o.interval} == 0:")
+            after += ["    " + ln for ln in lines]
+    seg = min((o.interval for o in due), default=0)
 
     def block(lines: list[str], indent: int) -> str:
         pad = " " * indent
@@ -144,21 +135,16 @@ def generate(plan, bindings: Bindings, halt: Halt | None = None, tv: c_double | 
 
     src = "def _factory(ns):\n"
     src += "".join(f"    {k} = ns[{k!r}]\n" for k in ns)
-    src += "    def advance(r0, r1):\n"
-    src += "        for r in range(r0, r1):\n"
-    if plan.m == 1:
-        src += "            k = r - 1\n" + block(step, 12)
-    else:
-        src += "            for k in range((r - 1) * m, r * m):\n" + block(step, 16)
-    src += block(record + copy, 12)
+    src += "    def run(k0, k1):\n"
+    src += "        k = k0\n"
+    src += "        while k < k1:\n"
+    src += (f"            e = (k // {seg} + 1) * {seg}\n            if e > k1: e = k1\n" if seg
+            else "            e = k1\n")
+    src += "            for k in range(k, e):\n" + block(step, 16)
+    src += "            k = e\n"
+    src += block(after, 12) if after else ""
     src += "        return None\n"
-    src += "    def tail(k0, k1):\n"
-    src += "        r = n_rows\n"
-    src += "        for k in range(k0, k1):\n" + block(step, 12)
-    src += "        return None\n"
-    src += "    def copy_row(r):\n" + block(copy, 8)
-    src += "    return advance, tail, copy_row\n"
+    src += "    return run\n"
     glb: dict[str, Any] = {}
     exec(compile(src, f"<cosim loop {plan.system.name}>", "exec"), glb)
-    advance, tail, copy_row = glb["_factory"](ns)
-    return Loop(advance, tail, copy_row, tv, halt, src)
+    return Loop(glb["_factory"](ns), src)
