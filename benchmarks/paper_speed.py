@@ -17,6 +17,7 @@ co-simulation's overhead into the slave layer and the FMI bridge plus master.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -102,30 +103,95 @@ def time_slaves_direct(system, repeat: int) -> list[tuple[float, int]]:
     return out
 
 
+def _cpu() -> float:
+    """CPU time [s] of this process and of its waited-for children (a supervised run's child)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def time_supervision(system, repeat: int) -> None:
     """In process vs supervised (``run(..., supervise=True)``: the FMUs in a forked child that
     publishes every FMI call), alternated so that a change of the machine's load hits both alike.
-    Prints the median loop time per macro-step of each, the median of the paired differences, and
-    the fixed cost (wall time minus loop time: fork, pipe, copying the rows back)."""
-    pairs = []
+
+    CPU time, not wall time, so that the other processes of a loaded machine do not count (this
+    process's and its waited-for children's).  Each mode runs the scenario and a 10-step run of
+    it; the difference is the CPU per macro-step without the fixed cost of a run (loading,
+    fork, copy-on-write of the parent's pages, teardown), which is printed apart.  Then the cost
+    of publishing alone: FMI calls per step times a microbenchmark of one publish.
+    """
+    short = apply_overrides(system, {"system.stop_time": system.start_time + 10 * system.step})
+    per_step: dict[bool, list[float]] = {False: [], True: []}
+    fixed: dict[bool, list[float]] = {False: [], True: []}
     for _ in range(repeat):
-        a = run(system)
-        b = run(system, supervise=True)
-        pairs.append((a, b))
-    n = pairs[0][0].steps
-
-    def us(r) -> float:
-        return r.timings["loop"] / n * 1e6
-
-    ia, sb = [us(a) for a, _ in pairs], [us(b) for _, b in pairs]
+        for sup in (False, True):
+            c = _cpu()
+            r0 = run(short, supervise=sup)
+            c0 = _cpu() - c
+            c = _cpu()
+            r1 = run(system, supervise=sup)
+            c1 = _cpu() - c
+            per_step[sup].append((c1 - c0) / (r1.steps - r0.steps) * 1e6)
+            fixed[sup].append(c0)
+    ia, sb = per_step[False], per_step[True]
     diff = statistics.median(y - x for x, y in zip(ia, sb))
-    fixed = [(r.wall_time - r.timings["loop"]) for pair in pairs for r in pair]
-    print(f"{'loop in process':34s} {statistics.median(ia):8.1f} us/step   ({', '.join(f'{x:.1f}' for x in ia)})")
-    print(f"{'loop supervised':34s} {statistics.median(sb):8.1f} us/step   ({', '.join(f'{x:.1f}' for x in sb)})")
+    print(f"{'CPU per step, in process':34s} {statistics.median(ia):8.1f} us   ({', '.join(f'{x:.1f}' for x in ia)})")
+    print(f"{'CPU per step, supervised':34s} {statistics.median(sb):8.1f} us   ({', '.join(f'{x:.1f}' for x in sb)})")
     print(f"{'supervised - in process (paired)':34s} {diff:8.2f} us/step   "
           f"({100 * diff / statistics.median(ia):.1f} %)")
-    print(f"{'outside the loop, in process':34s} {statistics.median(fixed[0::2]):8.3f} s")
-    print(f"{'outside the loop, supervised':34s} {statistics.median(fixed[1::2]):8.3f} s")
+    print(f"{'CPU of a 10-step run, in process':34s} {statistics.median(fixed[False]):8.3f} s")
+    print(f"{'CPU of a 10-step run, supervised':34s} {statistics.median(fixed[True]):8.3f} s")
+    calls, ns = calls_per_step(system), publish_cost_ns()
+    print(f"{'FMI calls per macro-step':34s} {calls:8.1f}")
+    print(f"{'publishing, per call (microbench)':34s} {ns:8.1f} ns   -> {calls * ns / 1000:.2f} us/step "
+          f"({100 * calls * ns / 1000 / statistics.median(ia):.2f} % of the in-process CPU per step)")
+
+
+def calls_per_step(system) -> float:
+    """FMI calls per macro-step of the stepping loop: a short in-process run with counting raw functions."""
+    from cosim.engine.fmi import fmi2
+
+    count = [0]
+    original = fmi2.Library2.raw_functions
+
+    def counting(lib):
+        def wrap(f):
+            def call(*a):
+                count[0] += 1
+                return f(*a)
+            return call
+        return {k: wrap(f) for k, f in original(lib).items()}
+
+    short = apply_overrides(system, {"system.stop_time": system.start_time + 1000 * system.step})
+    fmi2.Library2.raw_functions = counting
+    try:
+        r = run(short)
+    finally:
+        fmi2.Library2.raw_functions = original
+    return count[0] / r.steps
+
+
+def publish_cost_ns(n: int = 200_000, repeat: int = 5) -> float:
+    """Median extra time [ns] of a call through :meth:`Board.publishing`'s wrapper over the same raw
+    ctypes call (``labs`` of the C library, a call that does nothing measurable itself), in CPU time."""
+    import ctypes
+
+    from cosim.engine.master.supervise import Board
+
+    f = ctypes.CDLL(None).labs
+    f.restype, f.argtypes = ctypes.c_long, None
+    x = ctypes.c_long(3)
+    g = Board(["u"]).publishing(0, {"fmi2DoStep": f})["fmi2DoStep"]
+    diffs = []
+    for _ in range(repeat):  # CPU time: a loaded machine's other processes do not count
+        t = time.process_time()
+        for _ in range(n):
+            f(x)
+        raw = time.process_time() - t
+        t = time.process_time()
+        for _ in range(n):
+            g(x)
+        diffs.append((time.process_time() - t - raw) / n * 1e9)
+    return statistics.median(diffs)
 
 
 def report(label: str, runs, sim_time: float) -> float:

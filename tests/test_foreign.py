@@ -97,15 +97,39 @@ def test_exit_in_free_instance_after_a_complete_run_keeps_everything(env, tmp_pa
     assert (abs(d["bad.y"] - d["time"]) < 1e-12).all()
 
 
+#: CPU time [s] of the FMUs' process after which Spin is surely spinning: loading the five FMUs and
+#: the 500 steps up to T_FAIL take well under a second of CPU.
+SPIN_CPU = 3.0
+
+
+def children_cpu(pid: int) -> float:
+    """CPU time [s] used by the child processes of ``pid`` (Linux /proc; 0 if none yet)."""
+    try:
+        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        return 0.0
+    total = 0.0
+    for k in kids:
+        try:
+            fields = Path(f"/proc/{k}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+    return total
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc to see the spin begin")
 @pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_stops_a_run_whose_fmu_spins_within_seconds(env, tmp_path, cfmu_fmus, sig, status):
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(scenario(tmp_path, cfmu_fmus["Spin2"], 100.0)),
                           "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        # the spin begins at T_FAIL (simulated), a fraction of a second of wall time after the loop starts;
-        # the signal is sent well after that, so the run is inside fmi2DoStep when it arrives
-        time.sleep(8.0)
+        # the spin begins at T_FAIL (simulated), after well under a second of CPU time; once the child
+        # running the FMUs has used SPIN_CPU seconds, the run is inside fmi2DoStep
+        deadline = time.monotonic() + 240
+        while children_cpu(p.pid) < SPIN_CPU and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
         assert p.poll() is None and not (out / "results.csv").exists()
         sent = time.monotonic()
         p.send_signal(sig)
@@ -153,7 +177,8 @@ def test_a_call_timeout_that_is_no_positive_number_is_refused(env, tmp_path, bad
     assert "--call-timeout" in r.stderr and "not a positive number of seconds" in r.stderr
 
 
-def test_supervised_and_in_process_runs_give_the_same_rows(fmu_dir, monkeypatch):
+@pytest.mark.parametrize("executor", ["generated", "plain"])
+def test_supervised_and_in_process_runs_give_the_same_rows(fmu_dir, monkeypatch, executor):
     import numpy as np
 
     from cosim.engine.master import run
@@ -161,8 +186,8 @@ def test_supervised_and_in_process_runs_give_the_same_rows(fmu_dir, monkeypatch)
 
     monkeypatch.setenv("COSIM_FMU_DIR", str(fmu_dir))
     system = apply_overrides(load_system(SCENARIOS / "paper.toml"), {"system.stop_time": 0.5})
-    a = run(system)
-    b = run(system, supervise=True)
+    a = run(system, executor=executor)
+    b = run(system, supervise=True, executor=executor)
     assert a.data.dtype == b.data.dtype and len(a.data) == len(b.data) == 51
     for name in a.data.dtype.names:
         np.testing.assert_array_equal(a.data[name], b.data[name])

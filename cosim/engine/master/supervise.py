@@ -280,17 +280,21 @@ def supervise(board: Board, halt: Any, call_timeout: float | None,
     last = None
     since = time.monotonic()
     asked = None
+    status: int | None = None
     try:
-        while True:
-            try:
-                ready, _, _ = select.select([r], [], [], POLL)
-            except InterruptedError:  # pragma: no cover - PEP 475 retries
-                ready = []
+        while status is None:
+            ready, _, _ = select.select([r], [], [], POLL)
             if ready:
                 chunk = os.read(r, 1 << 16)
-                if not chunk:
-                    break
-                buf += chunk
+                if chunk:
+                    buf += chunk
+                    continue
+            # EOF, or nothing for a while: look at the child itself (a process the FMU started may
+            # hold the pipe open after the child is gone)
+            wpid, st = os.waitpid(pid, 0 if ready else os.WNOHANG)
+            if wpid == pid:
+                status = st
+                break
             now = time.monotonic()
             if halt is not None and getattr(halt, "reason", None) and asked is None:
                 board.ints[2] = int(getattr(signal, str(halt.reason), 0)) or -1
@@ -306,12 +310,20 @@ def supervise(board: Board, halt: Any, call_timeout: float | None,
                 if out.killed is not None:
                     _snapshot(out, board)
                     os.kill(pid, signal.SIGKILL)
+        while True:  # what the child wrote just before it ended
+            ready, _, _ = select.select([r], [], [], 0)
+            chunk = os.read(r, 1 << 16) if ready else b""
+            if not chunk:
+                break
+            buf += chunk
     except BaseException:  # e.g. KeyboardInterrupt of a caller that passed no halt: the child goes too
-        os.kill(pid, signal.SIGKILL)
+        if status is None:
+            os.kill(pid, signal.SIGKILL)
         raise
     finally:
         os.close(r)
-        _, status = os.waitpid(pid, 0)
+        if status is None:
+            _, status = os.waitpid(pid, 0)
     if out.component is None and out.killed is None:
         _snapshot(out, board)
     if os.WIFSIGNALED(status):
