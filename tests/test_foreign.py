@@ -200,3 +200,24 @@ def test_the_library_refuses_a_call_timeout_that_is_no_positive_number(bad):
 
     with pytest.raises(ValueError, match="call_timeout"):
         run(None, call_timeout=bad)
+
+
+@pytest.mark.parametrize("value, expected", [(None, 600.0), ("30", 30.0), ("0", None), (" 2.5 ", 2.5)])
+def test_the_batch_call_timeout_comes_from_the_environment(monkeypatch, value, expected):
+    from cosim.engine.master import BATCH_CALL_TIMEOUT, batch_call_timeout
+
+    assert BATCH_CALL_TIMEOUT == 600.0
+    if value is None:
+        monkeypatch.delenv("COSIM_CALL_TIMEOUT", raising=False)
+    else:
+        monkeypatch.setenv("COSIM_CALL_TIMEOUT", value)
+    assert batch_call_timeout() == expected
+
+
+@pytest.mark.parametrize("value", ["-1", "inf", "nan", "soon"])
+def test_a_batch_call_timeout_that_is_no_number_of_seconds_is_refused(monkeypatch, value):
+    from cosim.engine.master import batch_call_timeout
+
+    monkeypatch.setenv("COSIM_CALL_TIMEOUT", value)
+    with pytest.raises(ValueError, match="COSIM_CALL_TIMEOUT"):
+        batch_call_timeout()
