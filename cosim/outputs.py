@@ -22,7 +22,7 @@ def failure_record(exc: Any) -> dict:
     msgs = [str(m) for m in exc.messages[-10:]]
     return {"component": exc.component, "call": exc.call, "time": exc.time,
             "status": status_name(exc.status), "detail": exc.detail or None, "messages": msgs,
-            "message": str(exc)}
+            "message": str(exc), **({"crash": exc.crash} if getattr(exc, "crash", None) else {})}
 
 
 def is_project_system(system: Any) -> bool:
@@ -94,7 +94,7 @@ def write_outputs(result: Any, system: Any, out: Path, failure: dict | None = No
         extra["failure"] = failure
     if result.interrupted:
         extra["interrupted"] = {"reason": result.interrupted, "time_reached": result.time_reached,
-                                "macro_steps": result.steps}
+                                "macro_steps": result.steps, "in_call": getattr(result, "in_call", None)}
     if getattr(result, "ended", None):
         extra["ended"] = {**result.ended, "time_reached": result.time_reached}
     final = result.with_final() if hasattr(result, "with_final") else result.data

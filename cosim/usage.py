@@ -28,6 +28,20 @@ def parse_sets(items: Iterable[str] | None) -> dict[str, str]:
     return out
 
 
+def seconds(text: str) -> float:
+    """An argparse type: a positive, finite number of seconds."""
+    import argparse
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number of seconds (e.g. 60)")
+    return v
+
+
 def scenario_path(name: str) -> Path:
     """A built-in scenario name (``paper``) or a path to a TOML file."""
     try:

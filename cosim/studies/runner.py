@@ -187,7 +187,7 @@ def execute(case: Case, prepare: Callable[[Any], Any] | None = None, controller:
     not the one :func:`cosim.analysis.roles.loop_roles` finds.
     """
     from ..engine.errors import CosimError, SystemDescriptionError
-    from ..engine.master import run
+    from ..engine.master import batch_call_timeout, run
 
     try:
         system = case.load()
@@ -201,7 +201,8 @@ def execute(case: Case, prepare: Callable[[Any], Any] | None = None, controller:
     t0 = time.perf_counter()
     error: BaseException | None = None
     try:
-        result = run(system, out_dir=None if case.out_dir is None else Path(case.out_dir), halt=case.halt)
+        result = run(system, out_dir=None if case.out_dir is None else Path(case.out_dir), halt=case.halt,
+                     call_timeout=batch_call_timeout())
     except CosimError as exc:
         result, error = exc.result, exc
     except SystemDescriptionError as exc:  # refused by the master's resolution, before any FMU

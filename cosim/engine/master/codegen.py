@@ -54,8 +54,11 @@ class Loop:
         self.run, self.source = run, source
 
 
-def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), iterators: Mapping[str, Any] | None = None) -> Loop:
-    """Generate and compile the executor of ``plan.schedule`` with ``bindings`` and ``observers``.
+def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), iterators: Mapping[str, Any] | None = None,
+             tv: c_double | None = None) -> Loop:
+    """Generate and compile the executor of ``plan.schedule`` with ``bindings`` and ``observers``;
+    ``tv``: the ``c_double`` to keep the current communication point in (a shared one lets a
+    supervisor read it; default a new one).
 
     The observers' flags are looked at before every macro-step; an observer
     with an ``inline(name)`` method (the recorder) has its lines inlined at its
@@ -64,7 +67,7 @@ def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), iterators:
     name = _Names()
     ns = name.ns
     t0, h = plan.t0, plan.h
-    tv = c_double(t0)
+    tv = tv if tv is not None else c_double(t0)
     for nm, obj in (("tv", tv), ("t0", t0), ("h", h), ("Failure", Failure), ("Stopped", Stopped),
                     ("Ended", Ended)):
         ns[nm] = obj

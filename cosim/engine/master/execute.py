@@ -94,16 +94,19 @@ def step_call(plan, u, bindings, tv, hv) -> StepCall:
 
 
 def interpret(plan, bindings: Mapping[str, tuple[Any, Mapping[str, Callable[..., int]]]],
-              observers: Sequence[Any] = (), iterators: Mapping[str, Callable[[int], Outcome]] | None = None) -> Steps:
+              observers: Sequence[Any] = (), iterators: Mapping[str, Callable[[int], Outcome]] | None = None,
+              tv: c_double | None = None) -> Steps:
     """The plain executor: ``plan.schedule`` read op by op, with the FMI functions of
     ``bindings``, the observers called by :func:`drive`; ``iterators`` run the
-    ``iterate`` operations (:class:`~.iterate.LoopIterator` by loop name).
+    ``iterate`` operations (:class:`~.iterate.LoopIterator` by loop name); ``tv``: the
+    ``c_double`` to keep the current communication point in (a shared one lets a supervisor
+    read it; default a new one).
 
     Returns ``run(k0, k1)``, as :func:`.codegen.generate` does.
     """
     flags = [o.flag for o in observers if o.flag is not None]
     t0, h = plan.t0, plan.h
-    tv = c_double(t0)
+    tv = tv if tv is not None else c_double(t0)
     calls = {u.name: step_call(plan, u, bindings, tv, c_double(plan.rates[u.name] * h)) for u in plan.units}
     iterators = iterators or {}
     ops = [(op, plan.by_name.get(op.unit), bindings.get(op.unit, (None, None))) for op in plan.schedule.ops]
