@@ -240,11 +240,11 @@ def test_an_interrupted_export_exits_143_and_leaves_no_half_file(env, tmp_path):
     out = tmp_path / "e"
     code = """
         import sys, time
-        import cosim.project
+        import cosim.build.project
         def slow(*a, **k):
             print("exporting", flush=True)
             time.sleep(60)
-        cosim.project.export = slow
+        cosim.build.project.export = slow
         from cosim.cli import main
         sys.exit(main(sys.argv[1:]))
     """
@@ -290,19 +290,25 @@ def test_result_with_final_reads_the_outputs_after_the_last_step(fmu_dir):
 # --------------------------------------------------------------------------- files
 
 
-def test_a_finished_run_is_written_before_teardown(env, tmp_path):
+@pytest.mark.parametrize("mode, status", [("--in-process", 7), ("supervised", 0)])
+def test_a_finished_run_is_written_before_teardown(env, tmp_path, mode, status):
+    """In process the exit in teardown ends the CLI (status 7) after the files are written;
+    supervised, only the child goes, and the run ends normally with the same files."""
     out = tmp_path / "o"
     code = """
         import os, sys
-        from cosim.engine.master import fmi
+        from cosim.engine import fmi
         def die(self, *a, **k):
             os._exit(7)          # a foreign FMU that exits in fmi2FreeInstance
-        fmi.Instance.free = die
+        fmi.Instance2.free = die
         from cosim.cli import main
         sys.exit(main(sys.argv[1:]))
     """
-    r = child(env, code, "run", "paper", "--stop-time", 0.2, "--out", out)
-    assert r.returncode == 7, r.stderr
+    extra = ("--in-process",) if mode == "--in-process" else ()
+    r = child(env, code, "run", "paper", "--stop-time", 0.2, "--out", out, *extra)
+    assert r.returncode == status, r.stderr
+    if mode == "supervised":
+        assert "fmi2FreeInstance at the end of the run" in r.stderr and "the results are complete" in r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["completed"] is True and s["samples"] == 21
     assert len((out / "results.csv").read_text().splitlines()) == 22
