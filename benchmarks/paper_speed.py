@@ -2,7 +2,7 @@
 """Speed of the paper scenario: co-simulation of the four FMUs vs a
 monolithic pure-Python loop of the same closed loop, in one process.
 
-    python benchmarks/paper_speed.py [--stop-time 200] [--repeat 3] [--jacobi] [--profile] [--no-cli]
+    python benchmarks/paper_speed.py [--stop-time 200] [--repeat 3] [--jacobi] [--profile] [--no-cli] [--supervised]
 
 Prints, for each variant, the median over ``--repeat`` runs of the
 microseconds per macro-step and the real-time factor, and the ratio
@@ -21,6 +21,7 @@ Every figure is CPU time (other jobs may share the cores) beside wall time.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -138,7 +139,7 @@ def time_outputs(system, repeat: int) -> dict[str, list[tuple[float, float]]]:
     loop, in this process: results.csv, and summary.json with the figures."""
     import tempfile
 
-    from cosim.cli import write_outputs
+    from cosim.outputs import write_outputs
 
     r = run(system)
     parts: dict[str, list[tuple[float, float]]] = {"results.csv": [], "summary.json + figures": []}
@@ -150,6 +151,95 @@ def time_outputs(system, repeat: int) -> dict[str, list[tuple[float, float]]]:
                 call()
                 parts[label].append((time.perf_counter() - w0, time.process_time() - c0))
     return parts
+def _cpu() -> float:
+    """CPU time [s] of this process and of its waited-for children (a supervised run's child)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def time_supervision(system, repeat: int) -> None:
+    """In process vs supervised (``run(..., supervise=True)``: the FMUs in a forked child that
+    publishes every FMI call), alternated so that a change of the machine's load hits both alike.
+
+    CPU time, not wall time, so that the other processes of a loaded machine do not count (this
+    process's and its waited-for children's).  Each mode runs the scenario and a 10-step run of
+    it; the difference is the CPU per macro-step without the fixed cost of a run (loading,
+    fork, copy-on-write of the parent's pages, teardown), which is printed apart.  Then the cost
+    of publishing alone: FMI calls per step times a microbenchmark of one publish.
+    """
+    short = apply_overrides(system, {"system.stop_time": system.start_time + 10 * system.step})
+    per_step: dict[bool, list[float]] = {False: [], True: []}
+    fixed: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(repeat):
+        for sup in (False, True):
+            c = _cpu()
+            r0 = run(short, supervise=sup)
+            c0 = _cpu() - c
+            c = _cpu()
+            r1 = run(system, supervise=sup)
+            c1 = _cpu() - c
+            per_step[sup].append((c1 - c0) / (r1.steps - r0.steps) * 1e6)
+            fixed[sup].append(c0)
+    ia, sb = per_step[False], per_step[True]
+    diff = statistics.median(y - x for x, y in zip(ia, sb))
+    print(f"{'CPU per step, in process':34s} {statistics.median(ia):8.1f} us   ({', '.join(f'{x:.1f}' for x in ia)})")
+    print(f"{'CPU per step, supervised':34s} {statistics.median(sb):8.1f} us   ({', '.join(f'{x:.1f}' for x in sb)})")
+    print(f"{'supervised - in process (paired)':34s} {diff:8.2f} us/step   "
+          f"({100 * diff / statistics.median(ia):.1f} %)")
+    print(f"{'CPU of a 10-step run, in process':34s} {statistics.median(fixed[False]):8.3f} s")
+    print(f"{'CPU of a 10-step run, supervised':34s} {statistics.median(fixed[True]):8.3f} s")
+    calls, ns = calls_per_step(system), publish_cost_ns()
+    print(f"{'FMI calls per macro-step':34s} {calls:8.1f}")
+    print(f"{'publishing, per call (microbench)':34s} {ns:8.1f} ns   -> {calls * ns / 1000:.2f} us/step "
+          f"({100 * calls * ns / 1000 / statistics.median(ia):.2f} % of the in-process CPU per step)")
+
+
+def calls_per_step(system) -> float:
+    """FMI calls per macro-step of the stepping loop: a short in-process run with counting raw functions."""
+    from cosim.engine.fmi import fmi2
+
+    count = [0]
+    original = fmi2.Library2.raw_functions
+
+    def counting(lib):
+        def wrap(f):
+            def call(*a):
+                count[0] += 1
+                return f(*a)
+            return call
+        return {k: wrap(f) for k, f in original(lib).items()}
+
+    short = apply_overrides(system, {"system.stop_time": system.start_time + 1000 * system.step})
+    fmi2.Library2.raw_functions = counting
+    try:
+        r = run(short)
+    finally:
+        fmi2.Library2.raw_functions = original
+    return count[0] / r.steps
+
+
+def publish_cost_ns(n: int = 200_000, repeat: int = 5) -> float:
+    """Median extra time [ns] of a call through :meth:`Board.publishing`'s wrapper over the same raw
+    ctypes call (``labs`` of the C library, a call that does nothing measurable itself), in CPU time."""
+    import ctypes
+
+    from cosim.engine.master.supervise import Board
+
+    f = ctypes.CDLL(None).labs
+    f.restype, f.argtypes = ctypes.c_long, None
+    x = ctypes.c_long(3)
+    g = Board(["u"]).publishing(0, {"fmi2DoStep": f})["fmi2DoStep"]
+    diffs = []
+    for _ in range(repeat):  # CPU time: a loaded machine's other processes do not count
+        t = time.process_time()
+        for _ in range(n):
+            f(x)
+        raw = time.process_time() - t
+        t = time.process_time()
+        for _ in range(n):
+            g(x)
+        diffs.append((time.process_time() - t - raw) / n * 1e9)
+    return statistics.median(diffs)
 
 
 def report(label: str, runs, sim_time: float) -> float:
@@ -171,6 +261,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jacobi", action="store_true", help="also time the Jacobi co-simulation")
     ap.add_argument("--profile", action="store_true", help="cProfile one co-simulation run")
     ap.add_argument("--no-cli", action="store_true", help="skip the whole-CLI runs (python -m cosim run)")
+    ap.add_argument("--supervised", action="store_true",
+                    help="only: in-process vs supervised runs, alternated (the cost of surviving crashes)")
     args = ap.parse_args(argv)
     ensure_built()
     system = load_system(SCENARIOS / f"{args.scenario}.toml", fmu_dir=ensure_built())
@@ -179,6 +271,9 @@ def main(argv=None) -> int:
     sim = system.stop_time - system.start_time
     print(f"scenario {system.name}: {sim:g} s at h = {system.step:g} s "
           f"({int(round(sim / system.step))} macro-steps), recording every {system.output_interval} s")
+    if args.supervised:
+        time_supervision(system, args.repeat)
+        return 0
     co = report(f"co-simulation ({system.algorithm})", time_cosim(system, args.repeat), sim)
     mono = report("monolithic loop (same core)", time_mono(system, args.repeat), sim)
     print(f"{'ratio co-simulation / monolithic':34s} {co / mono:8.2f}   (CPU)")

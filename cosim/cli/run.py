@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..build import paths
 from ..outputs import RUN_FILES, failure_record, is_project_system, write_outputs
-from ..usage import load_args, path_name
+from ..usage import load_args, path_name, seconds
 
 HELP = "run a scenario and write results and figures"
 
@@ -44,6 +44,11 @@ def add_arguments(r: argparse.ArgumentParser) -> None:
     r.add_argument("--algorithm", choices=("jacobi", "gauss-seidel", "gauss-seidel-iterative"))
     r.add_argument("--set", action="append", metavar="COMP.PARAM=VALUE", help="override a parameter (repeatable)")
     r.add_argument("--out", help="output directory (default: <home>/runs/<name>)")
+    r.add_argument("--call-timeout", type=seconds, metavar="S",
+                   help="fail the run when one FMI call takes longer than S seconds (default: no limit)")
+    r.add_argument("--in-process", action="store_true",
+                   help="run the FMUs in this process, not in a supervised child: slightly faster, but a crash "
+                        "or hang of an FMU's native code loses the run (README, 'Off the happy path')")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -72,7 +77,8 @@ def main(args: argparse.Namespace) -> int:
         if any(c.is_bare for c in system.components) or roles(system):  # the project's FMUs
             ensure_built()
         try:
-            result = run(system, out_dir=out, progress=bar, halt=halt, finished=finish)
+            result = run(system, out_dir=out, progress=bar, halt=halt, finished=finish,
+                         supervise=not args.in_process, call_timeout=args.call_timeout)
         except CosimError as exc:
             bar.close()
             print(f"cosim: run failed: {exc}", file=sys.stderr)
@@ -83,7 +89,9 @@ def main(args: argparse.Namespace) -> int:
             return 1
         summary = written.get("summary") or write_outputs(result, system, out)
     if result.interrupted:
-        print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s; the "
+        c = result.in_call
+        inside = f" while {c['component']} was inside {c['call']} (it did not return; stopped)" if c else ""
+        print(f"cosim: interrupted by {result.interrupted} at t = {result.time_reached:.6g} s{inside}; the "
               f"{len(result.data)} rows recorded so far are in {out} (summary.json marks the run as "
               f"interrupted); {written_line(out, summary)}", file=sys.stderr)
         return EXIT_STATUS.get(result.interrupted, 1)

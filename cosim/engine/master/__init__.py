@@ -52,11 +52,27 @@ Interrupts
 are terminated and freed, everything recorded so far is returned (and
 written), and ``Result.interrupted`` holds the reason.  An interrupt is never
 reported as an FMU failure.
+
+Supervision
+-----------
+``run(..., supervise=True)`` (the CLI's ``run`` default) or a ``call_timeout``
+runs the FMUs in a forked child (:mod:`.supervise`) that publishes the call in
+progress before each FMI call and records into shared memory.  A crash of
+foreign code (SIGSEGV, ``abort()``, ``exit()``) or a call longer than
+``call_timeout`` becomes a :class:`CosimError` naming the component, the call,
+the time and the signal or exit status (``.crash``), with the rows up to the
+last completed step; a stop request that the child cannot honour because an
+FMU never returns from its call kills the child after
+:data:`.supervise.GRACE` seconds (``Result.in_call`` names the call).  A crash
+in teardown after a complete run is a warning: the result is complete.  What
+is lost with a crash: the FMUs' log messages of that run.  Batch runs
+(campaign, compare, verify) use :func:`batch_call_timeout`.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from ctypes import byref, c_double, c_int, c_uint, c_void_p
 from pathlib import Path
@@ -76,11 +92,14 @@ from .halt import EXIT_STATUS, Halt, stop_on_signals
 from .observers import HaltObserver, Observer, Progress, Recorder
 from .plan import MAX_RECORD_BYTES, MAX_STEPS, Plan, Unit, execution_order, initialization_order, resolved
 from .recording import Result
+from . import supervise as _sup
+from .supervise import BATCH_CALL_TIMEOUT, Board, batch_call_timeout
 from .schedule import Op, Schedule
 
 __all__ = ["run", "Result", "CosimError", "execution_order", "initialization_order", "loop_source", "Halt",
            "stop_on_signals", "EXIT_STATUS", "MAX_STEPS", "MAX_RECORD_BYTES", "extracted_fmu", "OUTPUT_FILES",
-           "Failure", "Stopped", "Observer", "Schedule", "Op", "EXECUTORS"]
+           "Failure", "Stopped", "Observer", "Schedule", "Op", "EXECUTORS", "BATCH_CALL_TIMEOUT",
+           "batch_call_timeout"]
 
 log = logging.getLogger(__name__)
 
@@ -100,10 +119,13 @@ OUTPUT_FILES = ("results.csv", "system.toml")
 class Master:
     """One run: load, initialize, step, tear down (see the module docstring)."""
 
-    def __init__(self, plan: Plan, sink: LogSink, halt: Halt | None = None, executor: str = "generated"):
+    def __init__(self, plan: Plan, sink: LogSink, halt: Any = None, executor: str = "generated",
+                 board: Board | None = None, unzipped: dict[str, str] | None = None):
         if executor not in EXECUTORS:
             raise ValueError(f"executor = {executor!r} must be one of {', '.join(EXECUTORS)}")
         self.plan = plan
+        self.board = board
+        self.unzipped = unzipped or {}
         self.sink = sink
         self.halt = halt if halt is not None else Halt()
         self.executor = executor
@@ -126,6 +148,8 @@ class Master:
     def _call(self, u: Unit, call: str, t: float, *args) -> None:
         """``call`` on ``u`` at the checked level: a status worse than warning, or an error logged
         during it, fails."""
+        if self.board is not None:
+            self.board.publish(u.index, call)
         try:
             u.inst.checked_call(call, *args, time=t)
         except CosimError as exc:
@@ -134,9 +158,16 @@ class Master:
             raise
 
     def load(self) -> None:
+        board = self.board
         for u in self.plan.units:
             try:
-                u.inst = fmi.load(u.path, u.md, extracted_fmu(u.path)).instantiate(u.name, self.sink)
+                if board is not None:
+                    board.publish(u.index, "load")
+                lib = fmi.load(u.path, u.md, self.unzipped.get(u.name) or extracted_fmu(u.path))
+                if board is not None:
+                    board.publish(u.index, "fmi3InstantiateCoSimulation" if u.md.fmiVersion.startswith("3.")
+                                  else "fmi2Instantiate")
+                u.inst = lib.instantiate(u.name, self.sink)
             except FmuUnreadable as exc:
                 raise self._fail(u, "load", self.plan.t0, None, str(exc)) from exc
             except LoadError as exc:
@@ -273,19 +304,24 @@ class Master:
 
     def build_loop(self, progress: Callable[[float, float], None] | None, wall0: float) -> None:
         """The executor of the plan's schedule, and the observers."""
+        board = self.board
         bindings = {u.name: (u.inst.ptr, getattr(u.inst, "fn", None) or u.inst.functions) for u in self.plan.units}
+        if board is not None:  # every call of the loop publishes itself first (module docstring, "Supervision")
+            bindings = {name: (ptr, board.publishing(self.plan.by_name[name].index, fns))
+                        for name, (ptr, fns) in bindings.items()}
+        tv = board.tv if board is not None else c_double(self.plan.t0)
         self.recorder = Recorder(self.plan, bindings)
         self.observers = [self.recorder, HaltObserver(self.halt)]
         if progress is not None:
             self.observers.append(Progress(progress, self.plan.t0, self.plan.h, wall0, PROGRESS_CHECK_STEPS,
                                            PROGRESS_INTERVAL))
         funcs = {u.name: u.inst.functions for u in self.plan.units}
-        self.iterators = {name: LoopIterator(self.plan, bindings, members, c_double(self.plan.t0), funcs)
+        self.iterators = {name: LoopIterator(self.plan, bindings, members, tv, funcs)
                           for name, members in self.plan.schedule.loops.items()}
         if self.executor == "generated":
-            self.run_fn = generate(self.plan, bindings, self.observers, self.iterators).run
+            self.run_fn = generate(self.plan, bindings, self.observers, self.iterators, tv).run
         else:
-            self.run_fn = interpret(self.plan, bindings, self.observers, self.iterators)
+            self.run_fn = interpret(self.plan, bindings, self.observers, self.iterators, tv)
 
     # -- the loop driver
 
@@ -376,7 +412,12 @@ class Master:
                 u.inst = None
                 continue
             try:
+                v = "fmi3" if u.md.fmiVersion.startswith("3.") else "fmi2"
+                if self.board is not None:
+                    self.board.publish(u.index, f"{v}Terminate")
                 st = inst.terminate() if u.exited and u.failed is None else None
+                if self.board is not None:
+                    self.board.publish(u.index, f"{v}FreeInstance")
                 inst.free()
                 if st is not None and st > 1:
                     u.failed = st
@@ -450,10 +491,42 @@ def _check_run_arguments(system, out_dir, progress, halt, max_steps, max_record_
             raise ValueError(f"run({name}={v}): must be at least 1")
 
 
+def _in_process(plan: Plan, halt: Any, progress, wall0: float, executor: str, deliver: Callable[[Result], None]):
+    """The run in this process: ``(result, error, teardown error, delivered)``; ``deliver`` (the
+    files and ``finished``) is called before teardown with the result of a run that ended normally."""
+    timings: dict[str, float] = {}
+    with LogSink() as sink:
+        master = Master(plan, sink, halt, executor)
+        error: BaseException | None = None
+        delivered = False
+        try:
+            master.load()
+            master.build_loop(progress, wall0)
+            master.initialize()
+            t1 = time.perf_counter()
+            timings["setup"] = t1 - wall0
+            master.loop(progress, wall0)
+            timings["loop"] = time.perf_counter() - t1
+            master.read_final()
+            # a finished (or halted) run is written before teardown: an FMU that
+            # dies in fmi2Terminate or fmi2FreeInstance then costs no file
+            deliver(master.result(time.perf_counter() - wall0, dict(timings)))
+            delivered = True
+        except BaseException as exc:
+            error = exc
+        t2 = time.perf_counter()
+        term_error = master.teardown(normal=error is None)
+        timings["teardown"] = time.perf_counter() - t2
+        timings.setdefault("setup", t2 - wall0)
+        result = master.result(time.perf_counter() - wall0, timings)
+    return result, error, term_error, delivered
+
+
 def run(system: System, out_dir: Union[str, Path, None] = None,
         progress: Callable[[float, float], None] | None = None, *, halt: Halt | None = None,
         max_steps: int | None = None, max_record_bytes: int | None = None, executor: str = "generated",
-        finished: Callable[[Result], None] | None = None) -> Result:
+        finished: Callable[[Result], None] | None = None, supervise: bool = False,
+        call_timeout: float | None = None) -> Result:
     """Run a co-simulation.
 
     Parameters
@@ -470,7 +543,10 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         and at the end; ``t_sim`` [s] simulated, ``t_wall`` [s] elapsed.
     halt
         Looked at before every macro-step: once ``halt.request(reason)`` was
-        called, the run stops there (``Result.interrupted``).
+        called, the run stops there (``Result.interrupted``).  Supervised, a
+        run whose FMU does not come back from its call within
+        :data:`.supervise.GRACE` seconds is stopped inside it
+        (``Result.in_call`` names the call).
     max_steps, max_record_bytes
         Bounds (module docstring); None: the environment or the defaults.
     executor
@@ -480,6 +556,14 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         Called with the result of a run that reached its stop time or was
         halted, before the instances are terminated and freed (to write what
         the caller derives from it); an exception it raises is the run's.
+    supervise
+        Run the FMUs in a supervised child process (:mod:`.supervise`): a
+        crash (SIGSEGV, abort, exit) of foreign code becomes a
+        :class:`CosimError` naming the component, the call, the time and the
+        signal or exit status, with the rows up to the last completed step.
+    call_timeout
+        Seconds an FMI call may take [s] before the run fails naming it
+        (implies ``supervise``); None: no limit.
 
     Returns
     -------
@@ -494,6 +578,15 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
     CosimError
         If an FMU fails; ``.result`` holds the partial result.
     """
+    if call_timeout is not None:
+        if isinstance(call_timeout, bool) or not isinstance(call_timeout, (int, float)) or \
+                not math.isfinite(call_timeout) or call_timeout <= 0:
+            raise ValueError(f"call_timeout = {call_timeout!r} must be a positive number of seconds, or None")
+        supervise = True
+    if supervise and not _sup.available():
+        if call_timeout is not None:
+            raise ValueError("call_timeout needs a supervised run, which needs os.fork (POSIX); use call_timeout=None")
+        supervise = False
     _check_run_arguments(system, out_dir, progress, halt, max_steps, max_record_bytes, finished)
     wall0 = time.perf_counter()
     res = resolved(system)
@@ -503,41 +596,24 @@ def run(system: System, out_dir: Union[str, Path, None] = None,
         check_writable(out_dir, OUTPUT_FILES)
         lock = DirectoryLock(out_dir, f"cosim run {system.name}").acquire()
     try:
-        timings: dict[str, float] = {}
-        with LogSink() as sink:
-            master = Master(plan, sink, halt, executor)
-            for w in plan.warnings:
-                if w in plan.loops:
-                    log.warning("%s: %s", system.location, w)
-                else:
-                    log.info("%s", w)
-            error: BaseException | None = None
-            written = False
-            try:
-                master.load()
-                master.build_loop(progress, wall0)
-                master.initialize()
-                t1 = time.perf_counter()
-                timings["setup"] = t1 - wall0
-                master.loop(progress, wall0)
-                timings["loop"] = time.perf_counter() - t1
-                master.read_final()
-                # a finished (or halted) run is written before teardown: an FMU that
-                # dies in fmi2Terminate or fmi2FreeInstance then costs no file
-                result = master.result(time.perf_counter() - wall0, dict(timings))
-                if out_dir is not None:
-                    write_outputs(result, out_dir)
-                if finished is not None:
-                    finished(result)
-                written = True
-            except BaseException as exc:
-                error = exc
-            t2 = time.perf_counter()
-            term_error = master.teardown(normal=error is None)
-            timings["teardown"] = time.perf_counter() - t2
-            timings.setdefault("setup", t2 - wall0)
-            wall = time.perf_counter() - wall0
-            result = master.result(wall, timings)
+        for w in plan.warnings:
+            if w in plan.loops:
+                log.warning("%s: %s", system.location, w)
+            else:
+                log.info("%s", w)
+
+        def deliver(result: Result) -> None:
+            if out_dir is not None:
+                write_outputs(result, out_dir)
+            if finished is not None:
+                finished(result)
+
+        if supervise:
+            result, error, term_error, written = _sup.run_supervised(
+                plan, lambda sink, shared, board, unzipped: Master(plan, sink, shared, executor, board, unzipped),
+                halt, progress, wall0, call_timeout, deliver)
+        else:
+            result, error, term_error, written = _in_process(plan, halt, progress, wall0, executor, deliver)
         if out_dir is not None and not written and not _write_failure(error):
             write_outputs(result, out_dir)
     finally:
