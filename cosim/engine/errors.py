@@ -80,9 +80,9 @@ class CosimError(RuntimeError):
     Attributes
     ----------
     result
-        The :class:`cosim.master.Result` recorded up to the failure (the rows
+        The :class:`cosim.engine.master.Result` recorded up to the failure (the rows
         up to the last completed output point; no rows if the run failed
-        before the end of initialization), set by :func:`cosim.master.run`.
+        before the end of initialization), set by :func:`cosim.engine.master.run`.
     """
 
     def __init__(self, component: str, call: str, time: float, status: int | None,

@@ -29,7 +29,7 @@ log = logging.getLogger("cosim.verify")
 STEPS = (0.125e-3, 0.25e-3, 0.5e-3, 1e-3, 2e-3)
 #: Steps of ``--quick``, s.
 QUICK_STEPS = (0.5e-3, 1e-3, 2e-3)
-#: Master algorithms, see :mod:`cosim.master`.
+#: Master algorithms, see :mod:`cosim.engine.master`.
 ALGORITHMS = ("gauss-seidel", "jacobi")
 #: Scenarios of the step-limit study (built-in names).
 LIMIT_SCENARIOS = ("paper", "remus100")
@@ -281,7 +281,7 @@ class RunOutcome:
     t_reached
         Last communication point reached [s].
     wall_time
-        Wall time of :func:`cosim.master.run` [s].
+        Wall time of :func:`cosim.engine.master.run` [s].
     steps
         Macro-steps taken.
     peak_xi
@@ -375,7 +375,7 @@ def execute(spec: RunSpec, fmu_dir: str | None = None) -> RunOutcome:
     """Run one co-simulation of a study (in a worker process or not).
 
     Never raises for a failing run: a strict funnel exit (CosimError from
-    :func:`cosim.master.run`) and any other failure are returned in the
+    :func:`cosim.engine.master.run`) and any other failure are returned in the
     outcome.
     """
     from ..engine.errors import CosimError, SystemDescriptionError

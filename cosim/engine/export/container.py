@@ -40,7 +40,7 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
       communication step the importer uses (``fmi2DoStep(t, H)`` runs H/h
       internal steps at ``t0 + k*h``);
     - ``sequential`` (default: the scenario is Gauss-Seidel) steps the FMUs one
-      after the other in our master's :func:`cosim.master.execution_order`,
+      after the other in our master's :func:`cosim.engine.master.execution_order`,
       each with the outputs just computed: Gauss-Seidel in the same order.
       Otherwise they step in parallel from the values of the previous step
       (Jacobi);
@@ -48,7 +48,7 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
       (``container.txt``, set before ``fmi2EnterInitializationMode``), written
       with :func:`repr`, so the values are the scenario's to the last bit;
     - the embedded FMUs leave initialization mode in our master's
-      :func:`cosim.master.initialization_order` (sources before the FMUs
+      :func:`cosim.engine.master.initialization_order` (sources before the FMUs
       whose outputs depend on them, from ``ModelStructure``), so the
       controller sees the plant's real initial pose.  The toolbox's own order
       ignores feedthrough and cuts the plant-controller loop before the first
@@ -56,7 +56,7 @@ def write_container(system: System, out_dir: Union[str, Path], *, sequential: bo
       which would then see zeros and refuse to start (condition a of Sec.
       IV-A);
     - every output of every component is a container output named
-      ``<component>.<variable>``, the column names of :class:`cosim.master.Result`.
+      ``<component>.<variable>``, the column names of :class:`cosim.engine.master.Result`.
 
     Right after initialization the container's runtime sets every embedded
     FMU's inputs and reads its outputs without ``fmi2DoStep``; the project's
