@@ -235,7 +235,7 @@ def test_fmi2_discard_asks_whether_the_fmu_terminated():
     fmi.BaseInstance.__init__(inst, "fake2", LogSink())
 
     def status(handle, kind, flag):
-        assert kind == 2  # fmi2Terminated
+        assert kind == 3  # fmi2Terminated (fmi2StatusKind: DoStep 0, Pending 1, LastSuccessfulTime 2, Terminated 3)
         flag._obj.value = 1
         return 0
 
