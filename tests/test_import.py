@@ -295,7 +295,7 @@ def test_cli_runs_a_foreign_ssp_with_a_generic_summary_and_figure(toy_fmu_dir, t
     assert "funnel" not in text
     assert f"written: {out}/results.csv, system.toml, summary.json, outputs.png" in text
     written = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
-    assert written == ["outputs.png", "results.csv", "summary.json", "system.toml"]
+    assert written == ["messages.json", "outputs.png", "report.html", "results.csv", "summary.json", "system.toml"]
     s = json.loads((out / "summary.json").read_text())
     assert "funnel" not in s and "steady_state" not in s
     assert s["completed"] is True and s["macro_steps"] == 50 and s["time_reached"] == pytest.approx(0.5)
