@@ -136,6 +136,14 @@ class MasterSettings:
     tolerance: float | None = None
     max_iterations: int | None = None
 
+    def system_fields(self) -> dict[str, Any]:
+        """The :class:`System` keyword arguments these settings give (the ones recorded)."""
+        kw: dict[str, Any] = {"algorithm": self.algorithm} if self.algorithm else {}
+        for name in ("order", "record", "output_interval", "tolerance", "max_iterations"):
+            if getattr(self, name) is not None:
+                kw[name] = getattr(self, name)
+        return kw
+
 
 def master_settings_json(system) -> str:
     """The JSON of :class:`MasterSettings` for ``system`` (the OSP processing instruction)."""

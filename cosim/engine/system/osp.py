@@ -203,20 +203,7 @@ def load_osp(path: Union[str, Path], overrides: Mapping[str, Any] | None = None)
         if conn is not None:
             conns.append(conn)
     pr.raise_if_any()
-    kw: dict[str, Any] = {"algorithm": "jacobi"}
-    if settings is not None:
-        if settings.algorithm:
-            kw["algorithm"] = settings.algorithm
-        if settings.order is not None:
-            kw["order"] = settings.order
-        if settings.record is not None:
-            kw["record"] = settings.record
-        if settings.output_interval is not None:
-            kw["output_interval"] = settings.output_interval
-        if settings.tolerance is not None:
-            kw["tolerance"] = settings.tolerance
-        if settings.max_iterations is not None:
-            kw["max_iterations"] = settings.max_iterations
+    kw: dict[str, Any] = {"algorithm": "jacobi", **(settings.system_fields() if settings is not None else {})}
     return System(name=p.stem if p.stem != "OspSystemStructure" else (p.parent.name or p.stem),
                   components=components, connections=conns, step=h if h is not None else 1.0,
                   stop_time=stop if stop is not None else start + 1.0, start_time=start, source=where, **kw)

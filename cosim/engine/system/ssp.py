@@ -567,20 +567,7 @@ class _Reader:
                 pr.items.append(f"{self.where}: ssd:DefaultExperiment gives no stopTime; give one: --stop-time T "
                                 f"(system.stop_time)")
         pr.raise_if_any()
-        kw: dict[str, Any] = {}
-        if s is not None:
-            if s.algorithm:
-                kw["algorithm"] = s.algorithm
-            if s.order is not None:
-                kw["order"] = s.order
-            if s.record is not None:
-                kw["record"] = s.record
-            if s.output_interval is not None:
-                kw["output_interval"] = s.output_interval
-            if s.tolerance is not None:
-                kw["tolerance"] = s.tolerance
-            if s.max_iterations is not None:
-                kw["max_iterations"] = s.max_iterations
+        kw: dict[str, Any] = s.system_fields() if s is not None else {}
         name = root.get("name") or self.ssd.stem
         return System(name=name, components=components, connections=conns, step=step, stop_time=stop,
                       start_time=start, source=self.source, **kw)
