@@ -6,7 +6,7 @@ sphere, is what both plants (:mod:`auvppc.plant`, :mod:`auvppc.remus100`)
 integrate; :func:`advance` covers ``[t, t + h]`` with :func:`substeps` equal
 steps of at most ``h_int`` that land exactly on ``t + h``.  The floating-point
 operations and their order are fixed (the paper figures are compared bit for
-bit): ``x + h k`` per entry, ``k1 + 2 (k2 + k3) + k4`` per entry, ``h / 6``.
+bit): ``x + h k`` per entry, ``x + h/6 (k1 + 2 (k2 + k3) + k4)`` per entry, ``h / 6`` once.
 """
 
 from __future__ import annotations
@@ -19,52 +19,50 @@ Rhs = Callable[[float, Sequence[float], Sequence[float], Any], Sequence[float]]
 Step = Callable[[float, Sequence[float], Sequence[float], Any, float], State]
 
 
-def unrolled_axpy(n: int) -> Callable[[Sequence[float], Sequence[float], float], State]:
-    """``axpy(x, k, h) = x + h k`` for ``n``-vectors, as one unrolled tuple expression.
-
-    Generated once per state size: a generator or ``map`` over ``zip`` costs
-    about 2.5 times as much per call, and an RK4 step calls it four times.
-    """
-    if not (isinstance(n, int) and n > 0):
-        raise ValueError(f"unrolled_axpy: n = {n!r} must be a positive int (the state size)")
-    xs = ", ".join(f"x{i}" for i in range(n))
-    ks = ", ".join(f"k{i}" for i in range(n))
-    terms = ", ".join(f"x{i} + h * k{i}" for i in range(n))
-    src = f"def axpy(x, k, h):\n    {xs}, = x\n    {ks}, = k\n    return ({terms},)\n"
-    ns: dict[str, Any] = {}
-    exec(compile(src, f"<auvppc.integrate.axpy{n}>", "exec"), ns)
-    axpy = ns["axpy"]
-    axpy.__doc__ = f"x + h k for {n}-vectors, unrolled."
-    return axpy
-
-
 def rk4_unit_quaternion(rhs: Rhs, n: int) -> Step:
     """``step(t, x, U, par, h)``: one classical RK4 step of ``rhs`` over ``n`` states with ``U``
     held, then ``x[3:7]`` (a quaternion) renormalized.
+
+    The step is generated once per ``(rhs, n)`` as Python source unrolled over the ``n``
+    entries (the stages ``x + h k``, the combination ``x + h/6 (k1 + 2 (k2 + k3) + k4)``
+    and the renormalization in one function, every entry a local): the same floating-point
+    operations in the same order as the loop over the entries it replaces, about 20 % less
+    time per step outside ``rhs`` (``benchmarks/fmu_step.py``, "core").
 
     Parameters
     ----------
     rhs : callable
         Pure right-hand side ``rhs(t, x, U, par) -> xdot`` (``n`` floats).
     n : int
-        State size; ``x[3:7]`` must be the unit quaternion.
+        State size (at least 7); ``x[3:7]`` must be the unit quaternion.
     """
-    axpy = unrolled_axpy(n)
-    sqrt = math.sqrt
+    if not (isinstance(n, int) and n >= 7):
+        raise ValueError(f"rk4_unit_quaternion: n = {n!r} must be an int >= 7 (x[3:7] is the quaternion)")
 
-    def step(t: float, x: Sequence[float], U: Sequence[float], par: Any, h: float) -> State:
-        hh = 0.5 * h
-        k1 = rhs(t, x, U, par)
-        k2 = rhs(t + hh, axpy(x, k1, hh), U, par)
-        k3 = rhs(t + hh, axpy(x, k2, hh), U, par)
-        k4 = rhs(t + h, axpy(x, k3, h), U, par)
-        y = axpy(x, [a + 2.0 * (b + c) + d for a, b, c, d in zip(k1, k2, k3, k4)], h / 6.0)
-        q0, q1, q2, q3 = y[3], y[4], y[5], y[6]
-        s = 1.0 / sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        return y[:3] + (q0 * s, q1 * s, q2 * s, q3 * s) + y[7:]
+    def ks(j: int) -> str:
+        return ", ".join(f"k{j}_{i}" for i in range(n))
 
-    step.__doc__ = (f"One classical RK4 step of {getattr(rhs, '__module__', '')}.{getattr(rhs, '__name__', 'rhs')} "
-                    f"({n} states) with U held, then the quaternion x[3:7] renormalized.")
+    def stage(j: int, hv: str) -> str:
+        return ", ".join(f"x{i} + {hv} * k{j}_{i}" for i in range(n))
+
+    lines = [
+        "def step(t, x, U, par, h):",
+        "    hh = 0.5 * h",
+        "    " + ", ".join(f"x{i}" for i in range(n)) + ", = x",
+        f"    {ks(1)}, = rhs(t, x, U, par)",
+        f"    {ks(2)}, = rhs(t + hh, ({stage(1, 'hh')},), U, par)",
+        f"    {ks(3)}, = rhs(t + hh, ({stage(2, 'hh')},), U, par)",
+        f"    {ks(4)}, = rhs(t + h, ({stage(3, 'h')},), U, par)",
+        "    h6 = h / 6.0",
+        *(f"    y{i} = x{i} + h6 * (k1_{i} + 2.0 * (k2_{i} + k3_{i}) + k4_{i})" for i in range(n)),
+        "    s = 1.0 / sqrt(y3 * y3 + y4 * y4 + y5 * y5 + y6 * y6)",
+        "    return (y0, y1, y2, y3 * s, y4 * s, y5 * s, y6 * s, " + ", ".join(f"y{i}" for i in range(7, n)) + ",)",
+    ]
+    name = f"{getattr(rhs, '__module__', '')}.{getattr(rhs, '__name__', 'rhs')}"
+    ns: dict[str, Any] = {"rhs": rhs, "sqrt": math.sqrt}
+    exec(compile("\n".join(lines) + "\n", f"<auvppc.integrate.rk4 {name} {n}>", "exec"), ns)
+    step = ns["step"]
+    step.__doc__ = f"One classical RK4 step of {name} ({n} states) with U held, then the quaternion x[3:7] renormalized."
     return step
 
 
