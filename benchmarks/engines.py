@@ -19,7 +19,8 @@ another's loaded FMUs or imported slave modules):
     sequential = Gauss-Seidel in the paper's order), communication step 10 ms,
     internal step 1 ms.
 
-Every engine records pose.x/y/z and tau.X/M/N every 10 ms and the final
+With ``--repeat N`` the engines are alternated N times (each round runs every
+engine once), so that other load on the machine hits them alike.  Every engine records pose.x/y/z and tau.X/M/N every 10 ms and the final
 peak |xi| and funnel violations.  Prints the CPU time (the child's, all its
 threads) and the wall time of each run (loading, initialization, stepping and
 recording), their medians, microseconds per 1-ms step, and the ratios to
@@ -103,33 +104,40 @@ def main(argv=None) -> int:
     cpu_medians: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix="engines-") as tmp:
         work = Path(tmp)
-        for engine in engines:
-            target = prepare(engine, Path(args.scenario), work)
-            walls, cpus, final, error = [], [], {}, ""
-            for _ in range(args.repeat):
-                code = CHILD.format(paths=[str(ROOT), str(ROOT / "fmu_sources")], engine=engine, target=target,
-                                    stop=args.stop_time, record=RECORD, final=FINAL)
+        targets = {engine: prepare(engine, Path(args.scenario), work) for engine in engines}
+        walls: dict[str, list[float]] = {e: [] for e in engines}
+        cpus: dict[str, list[float]] = {e: [] for e in engines}
+        final: dict[str, dict] = {}
+        errors: dict[str, str] = {}
+        for r in range(args.repeat):  # alternated: a burst of other load hits every engine alike
+            for engine in engines:
+                if engine in errors:
+                    continue
+                code = CHILD.format(paths=[str(ROOT), str(ROOT / "fmu_sources")], engine=engine,
+                                    target=targets[engine], stop=args.stop_time, record=RECORD, final=FINAL)
                 cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
                 line = next((ln for ln in cp.stdout.splitlines() if ln.startswith("RESULT ")), None)
                 if cp.returncode or line is None:
-                    tail = (cp.stderr or cp.stdout).strip().splitlines()[-3:]
-                    error = " | ".join(tail)
-                    break
+                    errors[engine] = " | ".join((cp.stderr or cp.stdout).strip().splitlines()[-3:])
+                    continue
                 out = json.loads(line[7:])
-                walls.append(out["wall"])
-                cpus.append(out["cpu"])
-                final = out["final"]
-            if error:
-                print(f"{engine:14s} FAILED: {error}")
+                walls[engine].append(out["wall"])
+                cpus[engine].append(out["cpu"])
+                final[engine] = out["final"]
+                print(f"[{r + 1}/{args.repeat}] {engine}: {out['cpu']:.2f} s CPU, {out['wall']:.2f} s wall", flush=True)
+        for engine in engines:
+            if engine in errors:
+                print(f"{engine:14s} FAILED: {errors[engine]}")
                 continue
-            med, cpu = statistics.median(walls), statistics.median(cpus)
+            med, cpu = statistics.median(walls[engine]), statistics.median(cpus[engine])
             medians[engine], cpu_medians[engine] = med, cpu
             ratio = (f"{cpu / cpu_medians['ours-gs']:5.2f}x ours-gs CPU, {med / medians['ours-gs']:5.2f}x wall"
                      if "ours-gs" in medians else "")
-            peaks = " ".join(f"{k.split('.')[-1]}={v:.3f}" for k, v in final.items() if "xi_peak" in k)
+            fin = final[engine]
+            peaks = " ".join(f"{k.split('.')[-1]}={v:.3f}" for k, v in fin.items() if "xi_peak" in k)
             print(f"{engine:14s} {cpu:7.2f} s CPU {med:7.2f} s wall  {cpu / steps * 1e6:6.1f} us/step CPU  {ratio:32s} "
-                  f"(runs: {', '.join(f'{w:.2f}' for w in walls)})  peak|xi|: {peaks}  "
-                  f"violations={final['controller.funnel.violations']:.0f}")
+                  f"(runs: {', '.join(f'{w:.2f}' for w in walls[engine])})  peak|xi|: {peaks}  "
+                  f"violations={fin['controller.funnel.violations']:.0f}")
     return 0
 
 
