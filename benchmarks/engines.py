@@ -18,6 +18,16 @@ another's loaded FMUs or imported slave modules):
     ``fmpy.simulate_fmu`` on the container FMU (fmu-manipulation-toolbox,
     sequential = Gauss-Seidel in the paper's order), communication step 10 ms,
     internal step 1 ms.
+``cofmupy`` (with ``--cofmupy-python PY``: a Python with cofmupy installed, e.g. a venv of
+    its own, ``python -m venv /tmp/cofmupy && /tmp/cofmupy/bin/pip install cofmupy``; this
+    project does not install it)
+    cofmupy's ``Coordinator`` stepped at 1 ms, Jacobi (cofmupy 1.0 solves a loop by
+    Jacobi only: compare it with ``ours-jacobi``).  Three workarounds, each needed for our
+    FMUs and none changing what is computed: cofmupy sets every value with ``setReal``
+    and reads every output with ``getReal``, so only the Real parameters are given (the
+    others must equal their FMUs' start values, checked) and outputs are read with the getter of
+    their type (one call per output, as cofmupy does); it initializes each FMU alone,
+    so each input is given its connected output's initial value (from one step of ours).
 
 With ``--repeat N`` the engines are alternated N times (each round runs every
 engine once), so that other load on the machine hits them alike.  Every engine records pose.x/y/z and tau.X/M/N every 10 ms and the final
@@ -40,7 +50,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "fmu_sources"), str(ROOT / "fmu_sources" / "auvppc_models")]
 
-ENGINES = ("ours-gs", "ours-jacobi", "libcosim-ssp", "libcosim-osp", "container")
+ENGINES = ("ours-gs", "ours-jacobi", "libcosim-ssp", "libcosim-osp", "container", "cofmupy")
+#: the engines run by default (cofmupy only with --cofmupy-python)
+DEFAULT = ENGINES[:-1]
 RECORD = ["plant.pose.x", "plant.pose.y", "plant.pose.z", "controller.tau.X", "controller.tau.M",
           "controller.tau.N"]
 FINAL = [f"controller.xi_peak.{c}" for c in "dotuqr"] + ["controller.funnel.violations"]
@@ -58,6 +70,22 @@ if engine.startswith("ours"):
                              "system.algorithm": "jacobi" if engine == "ours-jacobi" else "gauss-seidel"}})
     s = s.replace(record=record + final, output_interval=0.01)
     d = run(s).data
+elif engine == "cofmupy":
+    from cofmupy import Coordinator
+    from cofmupy import wrappers
+
+    def step(self, current_time, step_size, input_dict):  # cofmupy's Fmu2Handler.step, outputs read by type
+        for name, value in input_dict.items():
+            self.fmu.setReal([self.var_name2attr[name].valueReference], value)
+        self.fmu.doStep(currentCommunicationPoint=current_time, communicationStepSize=step_size)
+        return {{name: self.get_variable(name) for name in self.get_output_names()}}
+
+    wrappers.Fmu2Handler.step = step
+    co = Coordinator()
+    co.start(target)
+    for _ in range(round(stop / 0.001)):
+        co.do_step(0.001)
+    d = {{n: co.get_variable(tuple(n.split(".", 1))) for n in final}}
 elif engine.startswith("libcosim"):
     from cosim.engine.export import run_libcosim
     d = run_libcosim(target, stop, record + final, 0.01)
@@ -81,7 +109,48 @@ def prepare(engine: str, scenario: Path, work: Path) -> str:
         return str(write_ssp(s, work / "ssp"))
     if engine == "libcosim-osp":
         return str(write_osp(s, work / "osp")[0])
+    if engine == "cofmupy":
+        return str(cofmupy_config(s, work / "cofmupy.json"))
     return str(write_container(s, work / "container"))
+
+
+def cofmupy_config(system, path: Path) -> Path:
+    """cofmupy's JSON configuration of ``system`` (Jacobi), with the workarounds of the module's
+    docstring: Real parameters only (the others checked against their start values), and each
+    input set to its connected output's initial value."""
+    import json as _json
+
+    from fmpy import read_model_description
+
+    from cosim.engine.export.common import _parameters, _resolved
+    from cosim.engine.master import run
+
+    res = _resolved(system)
+    fmus, start_of = [], {}
+    for c in system.components:
+        fmu = str(res.fmus[c.name])
+        md = read_model_description(fmu, validate=False)
+        types = {v.name: (v.type, v.start) for v in md.modelVariables}
+        init = {}
+        for v, text in _parameters(res, c.name):
+            kind, start = types[v.name]
+            if kind == "Real":
+                init[v.name] = float(text)
+            elif str(start).lower() != text.lower():
+                raise SystemExit(f"cofmupy: {c.name}.{v.name} = {text} differs from its start value {start}, "
+                                 f"and cofmupy can set only Reals")
+        fmus.append({"id": c.name, "path": fmu, "initialization": init})
+        start_of[c.name] = init
+    first = run(system.replace(stop_time=system.start_time + system.step, output_interval=system.step,
+                               record=[f"{rc.src}.{rc.src_var.name}" for rc in res.connections])).data
+    for rc in res.connections:
+        start_of[rc.dst][rc.dst_var.name] = float(first[f"{rc.src}.{rc.src_var.name}"][0])
+    conns = [{"source": {"id": rc.src, "variable": rc.src_var.name, "unit": rc.src_var.unit or ""},
+              "target": [{"id": rc.dst, "variable": rc.dst_var.name, "unit": rc.dst_var.unit or ""}]}
+             for rc in res.connections]
+    path.write_text(_json.dumps({"root": "", "edge_sep": " -> ", "cosim_method": "jacobi", "iterative": False,
+                                 "fmus": fmus, "connections": conns}, indent=1))
+    return path
 
 
 def main(argv=None) -> int:
@@ -89,13 +158,19 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default=str(ROOT / "cosim" / "scenarios" / "paper.toml"))
     ap.add_argument("--stop-time", type=float, default=200.0)
     ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--engines", default=",".join(ENGINES))
+    ap.add_argument("--engines", default=",".join(DEFAULT))
+    ap.add_argument("--cofmupy-python", default=None,
+                    help="a Python with cofmupy installed: adds the engine cofmupy")
     args = ap.parse_args(argv)
 
     from cosim.build import ensure_built
 
     ensure_built()
     engines = [e for e in args.engines.split(",") if e]
+    if args.cofmupy_python and "cofmupy" not in engines:
+        engines.append("cofmupy")
+    if "cofmupy" in engines and not args.cofmupy_python:
+        raise SystemExit("the engine cofmupy needs --cofmupy-python PY (a Python with cofmupy installed)")
     unknown = set(engines) - set(ENGINES)
     if unknown:
         raise SystemExit(f"unknown engines {sorted(unknown)}; use {', '.join(ENGINES)}")
@@ -115,7 +190,8 @@ def main(argv=None) -> int:
                     continue
                 code = CHILD.format(paths=[str(ROOT), str(ROOT / "fmu_sources")], engine=engine,
                                     target=targets[engine], stop=args.stop_time, record=RECORD, final=FINAL)
-                cp = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+                python = args.cofmupy_python if engine == "cofmupy" else sys.executable
+                cp = subprocess.run([python, "-c", code], capture_output=True, text=True)
                 line = next((ln for ln in cp.stdout.splitlines() if ln.startswith("RESULT ")), None)
                 if cp.returncode or line is None:
                     errors[engine] = " | ".join((cp.stderr or cp.stdout).strip().splitlines()[-3:])
@@ -131,8 +207,9 @@ def main(argv=None) -> int:
                 continue
             med, cpu = statistics.median(walls[engine]), statistics.median(cpus[engine])
             medians[engine], cpu_medians[engine] = med, cpu
-            ratio = (f"{cpu / cpu_medians['ours-gs']:5.2f}x ours-gs CPU, {med / medians['ours-gs']:5.2f}x wall"
-                     if "ours-gs" in medians else "")
+            base = "ours-jacobi" if engine == "cofmupy" else "ours-gs"  # cofmupy runs Jacobi only
+            ratio = (f"{cpu / cpu_medians[base]:5.2f}x {base} CPU, {med / medians[base]:5.2f}x wall"
+                     if base in medians else "")
             fin = final[engine]
             peaks = " ".join(f"{k.split('.')[-1]}={v:.3f}" for k, v in fin.items() if "xi_peak" in k)
             print(f"{engine:14s} {cpu:7.2f} s CPU {med:7.2f} s wall  {cpu / steps * 1e6:6.1f} us/step CPU  {ratio:32s} "
