@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Wall time of the paper scenario in other engines beside our master, on the same FMUs.
 
-    python benchmarks/engines.py [--stop-time 200] [--repeat 1] [--engines ours-gs,ours-jacobi,...]
+    python benchmarks/engines.py [--stop-time 200] [--repeat 1] [--engines ours-gs,ours-jacobi,...] [--cofmupy-python PY]
 
 Engines (each run in a fresh Python process, so that no engine reuses
 another's loaded FMUs or imported slave modules):
