@@ -2,7 +2,8 @@
 from the plan's schedule and the FMI functions it binds, unrolled over the
 operations, with every function, value-reference array, value array and numpy
 view a local of a closure; FMI functions are called without ``argtypes`` on
-preconverted ctypes arguments.  It computes what :func:`.execute.interpret`
+preconverted ctypes arguments (in a supervised child, the store of the call's code on the
+board is inlined before each call, not made by a wrapper).  It computes what :func:`.execute.interpret`
 computes, to the bit (``tests/test_schedule.py``); ``docs/architecture.md``
 describes both.
 """
@@ -14,7 +15,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from .execute import Ended, Failure, Steps, Stopped, get_buffers, step_call
 
-__all__ = ["Bindings", "Loop", "generate"]
+__all__ = ["Bindings", "Loop", "generate", "published"]
 
 #: unit name -> (fmi2Component pointer, {FMI function name: callable})
 Bindings = Mapping[str, tuple[Any, Mapping[str, Callable[..., int]]]]
@@ -35,6 +36,12 @@ class _Names:
         self.ns[nm] = obj
         self._ids[key] = nm
         return nm
+
+
+def published(fn: Callable[..., int]) -> tuple[Callable[..., int], int, Any] | None:
+    """``(raw function, code, board integers)`` of a function that publishes its code on a
+    supervisor's board before it calls the raw one (:meth:`.supervise.Board.publishing`), else None."""
+    return getattr(fn, "published", None)
 
 
 class Loop:
@@ -72,6 +79,15 @@ def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), iterators:
                     ("Ended", Ended)):
         ns[nm] = obj
 
+    def invoke(fn: Callable[..., int], args: str) -> list[str]:
+        """``st = fn(args)``; a function that publishes itself on a supervisor's board first
+        (:meth:`.supervise.Board.publishing`) has its store inlined before the raw call."""
+        pub = published(fn)
+        if pub is None:
+            return [f"st = {name(fn, 'F')}({args})"]
+        raw, code, ints = pub
+        return [f"{name(ints, 'BOARD')}[0] = {code}", f"st = {name(raw, 'F')}({args})"]
+
     def check(u, call: str) -> str:
         return f"if st > 1: return Failure({u.name!r}, {call!r}, t0 + k * h, st, '', k)"
 
@@ -82,7 +98,7 @@ def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), iterators:
         for b in bufs:
             fname = b.get_name if which == "get" else b.set_name
             args = ", ".join(name(a, pre) for a, pre in zip(b.args, ("VR", "N", "V", "NV")))
-            out += [f"st = {name(fns[fname], 'F')}({p}, {args})", check(u, fname)]
+            out += [*invoke(fns[fname], f"{p}, {args}"), check(u, fname)]
         return out
 
     def op_lines(op) -> list[str]:
@@ -95,7 +111,7 @@ def generate(plan, bindings: Bindings, observers: Sequence[Any] = (), iterators:
         if op.call == "step":
             sc = step_call(plan, u, bindings, tv, c_double(plan.rates[u.name] * h))
             args = ", ".join(name(a, "A") for a in sc.args)
-            lines = [f"st = {name(sc.fn, 'F')}({args})", check(u, sc.name)]
+            lines = [*invoke(sc.fn, args), check(u, sc.name)]
             if sc.fmi3:  # terminateSimulation: an orderly end; earlyReturn: StepCall.finish completes the step
                 tn, en = name(sc.term, "TERM"), name(sc.early, "EARLY")
                 lines += [f"if {tn}.value: return Ended({u.name!r}, k, {name(sc.last, 'LAST')}.value)",

@@ -136,6 +136,8 @@ class Board:
                 _i[0] = _c
                 return _f(*a)
 
+            # what the generated loop inlines instead of calling the wrapper (codegen.published)
+            call.published = (f, code, ints)
             return call
 
         return {name: wrap(f, self.code(unit, name)) for name, f in functions.items()}
