@@ -17,7 +17,6 @@ import math
 import os
 import shutil
 import signal
-import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from ..analysis.exits import CHANNELS
 from ..analysis.metrics import funnel_row
 from ..analysis.records import versions
 from ..engine.io import write_text
+from ..engine.signals import Interrupted, raise_on_signals
 from ..studies.runner import Case, Outcome, execute, one_line, run_cases
 from .spec import MAX_ERROR_CHARS, CampaignSpec, CampaignSpecError, _default_out
 from .store import MANIFEST, CampaignStateError, ColumnSpec, Store, manifest_differences
@@ -57,12 +57,12 @@ METRIC_SPEC: tuple[tuple[str, str, str], ...] = (
 METRIC_COLUMNS = [n for n, _, _ in METRIC_SPEC]
 
 
-class CampaignInterrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM during a campaign; every finished row was kept."""
+class CampaignInterrupted(Interrupted):
+    """SIGINT or SIGTERM during a campaign; every finished row was kept (``kept`` of ``total``)."""
 
     def __init__(self, signum: int, kept: int = 0, total: int = 0):
-        super().__init__(f"campaign interrupted by signal {signum}")
-        self.signum, self.kept, self.total = signum, kept, total
+        super().__init__(signum)
+        self.kept, self.total = kept, total
 
 
 @dataclass
@@ -276,25 +276,6 @@ def _manifest(spec: CampaignSpec, stamps: Mapping[str, str]) -> dict[str, Any]:
             "versions": versions()}
 
 
-class _Signals:
-    """SIGINT and SIGTERM raise :class:`CampaignInterrupted` in the main thread."""
-
-    def __enter__(self):
-        self.old = {}
-        if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                self.old[s] = signal.signal(s, self._raise)
-        return self
-
-    @staticmethod
-    def _raise(signum, frame):
-        raise CampaignInterrupted(signum)
-
-    def __exit__(self, *exc):
-        for s, h in self.old.items():
-            signal.signal(s, h)
-
-
 def _plan(spec: CampaignSpec, fmu_dir):
     from ..build import ensure_built
     from ..engine.system import validate
@@ -486,7 +467,7 @@ def _run_locked(spec, out, system, roles, new_manifest, progress, resume, overwr
             progress(row, len(rows), total)
 
     try:
-        with _Signals():
+        with raise_on_signals():
             for row in prefilled:
                 on_row(row)
             if dask is None:
@@ -495,8 +476,8 @@ def _run_locked(spec, out, system, roles, new_manifest, progress, resume, overwr
                 from .dask_backend import execute_on_dask
 
                 execute_on_dask(tasks, dask, spec.workers, on_row, out / "fmus", connection)
-    except CampaignInterrupted as exc:
-        interrupted = exc
+    except Interrupted as exc:
+        interrupted = CampaignInterrupted(exc.signum)
     except KeyboardInterrupt:
         interrupted = CampaignInterrupted(signal.SIGINT)
     if interrupted is not None:  # a signal between a part file's rename and its bookkeeping loses nothing

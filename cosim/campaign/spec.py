@@ -21,7 +21,7 @@ import numpy as np
 from .. import scenarios
 from ..analysis.exits import CHANNELS  # noqa: F401  (re-exported)
 from ..engine.names import NAME_RULE, name_problem
-from ..engine.tomlio import TomlError, parse_toml, read_toml
+from ..engine.tomlio import TomlError, flatten, parse_toml, read_toml
 from ..studies.outcome import CAMPAIGN_WORDS
 
 
@@ -196,16 +196,6 @@ class CampaignSpec:
                                for p in self.parameters]}
 
 
-def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def _param_tables(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
     """``[parameters."plant.m_u"]`` and ``[parameters.plant.m_u]`` both give ``("plant.m_u", {...})``."""
     out = []
@@ -372,7 +362,7 @@ def parse_spec(doc: str | Mapping[str, Any], source: str = "<spec>", base_dir: P
     if not isinstance(fixed, dict):
         problems.append(f"{where}: set must be a table [set]")
         fixed = {}
-    fixed = _flatten(fixed)
+    fixed = flatten(fixed)
     for k, v in fixed.items():
         if not isinstance(v, (bool, int, float, str)):
             problems.append(f"{where}: [set] {k} must be a number, boolean or string")
