@@ -73,6 +73,9 @@ class Allocation(NamedTuple):
     sat_delta_s: bool
 
 
+_tuple_new = tuple.__new__
+
+
 class Allocator:
     """The inverse actuator model of one vehicle, constants derived once."""
 
@@ -87,6 +90,12 @@ class Allocator:
         self._a = rhoD4 * p.KT_0                                   # N s^2
         self._b = rhoD4 * (p.KT_0 - p.KT_max) / (p.J_max * p.D_prop)  # N s^2 / m, > 0
         self._U2_min = params.U_min ** 2
+        c = self._c
+        # the constants of allocate(), read once here (an attribute of the compiled NamedTuple
+        # costs a generic lookup per read); each product or negation is the one allocate() made
+        # of them, so every result is bit-identical
+        self._k = (c.x_r * c.c_r, c.x_s * c.c_s, c.dmax_r, c.dmax_s, -c.c_r, -c.c_s, c.w_a, c.thrust,
+                   c.n_max, c.kT2, c.kT1, -c.x_s, c.x_r, self._U2_min)
 
     def thrust_command(self, T: float, Va: float) -> float:
         """Propeller speed [rpm] (unsaturated) whose open-water thrust at
@@ -100,25 +109,28 @@ class Allocator:
     def allocate(self, X: float, M: float, N: float, u: float, v: float = 0.0, w: float = 0.0) -> Allocation:
         """Commands for the wrench (X [N], M [N.m], N [N.m]) at the measured
         velocity through the water (u, v, w) [m/s]."""
-        c = self._c
+        (xr_cr, xs_cs, dmax_r, dmax_s, neg_c_r, neg_c_s, w_a, thrust, n_max, kT2, kT1, neg_x_s, x_r,
+         U2_min) = self._k
         U_rh2 = u * u + v * v
         U_rv2 = u * u + w * w
-        dr = -N / (c.x_r * c.c_r * max(U_rh2, self._U2_min))
-        ds = M / (c.x_s * c.c_s * max(U_rv2, self._U2_min))
-        sat_r = abs(dr) > c.dmax_r
-        sat_s = abs(ds) > c.dmax_s
+        dr = -N / (xr_cr * max(U_rh2, U2_min))
+        ds = M / (xs_cs * max(U_rv2, U2_min))
+        sat_r = abs(dr) > dmax_r
+        sat_s = abs(ds) > dmax_s
         if sat_r:
-            dr = math.copysign(c.dmax_r, dr)
+            dr = math.copysign(dmax_r, dr)
         if sat_s:
-            ds = math.copysign(c.dmax_s, ds)
-        Yr = -c.c_r * U_rh2 * dr
-        Zs = -c.c_s * U_rv2 * ds
+            ds = math.copysign(dmax_s, ds)
+        Yr = neg_c_r * U_rh2 * dr
+        Zs = neg_c_s * U_rv2 * ds
         X_fin = Yr * dr + Zs * ds
-        Va = c.w_a * math.sqrt(U_rh2 + w * w)
-        n = self.thrust_command((X - X_fin) / c.thrust, Va)
-        sat_n = abs(n) > c.n_max
+        Va = w_a * math.sqrt(U_rh2 + w * w)
+        n = self.thrust_command((X - X_fin) / thrust, Va)
+        sat_n = abs(n) > n_max
         if sat_n:
-            n = math.copysign(c.n_max, n)
+            n = math.copysign(n_max, n)
         nr = n / 60.0
-        Tp = (c.kT2 * nr * nr + c.kT1 * Va * nr) if nr > 0.0 else c.kT2 * nr * abs(nr)
-        return Allocation(n, dr, ds, c.thrust * Tp + X_fin, -c.x_s * Zs, c.x_r * Yr, sat_n, sat_r, sat_s)
+        Tp = (kT2 * nr * nr + kT1 * Va * nr) if nr > 0.0 else kT2 * nr * abs(nr)
+        # tuple.__new__ directly: what Allocation(...) does, without its Python-level __new__
+        return _tuple_new(Allocation, (n, dr, ds, thrust * Tp + X_fin, neg_x_s * Zs, x_r * Yr,
+                                       sat_n, sat_r, sat_s))
