@@ -141,10 +141,10 @@ def errors(x: float, y: float, z: float, R: Sequence[float],
     return e_d, e_o, e_t, c_n
 
 
-def _inside(xi: float, ch: str, violated: list[str]) -> float:
-    """``xi`` if |xi| < 1; else +-XI_SAT, with ``ch`` appended to ``violated``."""
-    if -1.0 < xi < 1.0:
-        return xi
+def _outside(xi: float, ch: str, violated: list[str]) -> float:
+    """+-XI_SAT for an ``xi`` with |xi| >= 1 (or NaN), with ``ch`` appended to ``violated``: the
+    law's saturated value where ``xi`` itself is used inside the funnel (``evaluate`` calls this
+    only then, so the common case costs one comparison, no call)."""
     violated.append(ch)
     return XI_SAT if xi > 0 else -XI_SAT
 
@@ -180,30 +180,35 @@ class PpcLaw:
                  u: float, q: float, r: float, xd: float, yd: float, zd: float):
         log = math.log
         k_d, k_o, k_t, k_u, k_q, k_r = self._k
-        rd, ro, rt, ru, rq, rr = rho = self.rho(t)
+        # self.rho(t), inlined (the same operations): this runs once per step
+        exp = math.exp
+        (ad, bd, ld), (ao, bo, lo), (at, bt, lt), (au, bu, lu), (aq, bq, lq), (ar, br, lr) = self._f
+        rd, ro, rt = ad * exp(-ld * t) + bd, ao * exp(-lo * t) + bo, at * exp(-lt * t) + bt
+        ru, rq, rr = au * exp(-lu * t) + bu, aq * exp(-lq * t) + bq, ar * exp(-lr * t) + br
         low = self._rho_low
         e_d, e_o, e_t, _ = errors(x, y, z, R, xd, yd, zd)
         xd_ = (e_d - 0.5 * (rd + low)) / (0.5 * (rd - low))
         xo = e_o / ro
         xt = e_t / rt
         violated = []
-        s_d = _inside(xd_, "d", violated)
-        s_o = _inside(xo, "o", violated)
-        s_t = _inside(xt, "t", violated)
+        # s_c = xi_c inside the funnel, else saturated (and c recorded) by _outside
+        s_d = xd_ if -1.0 < xd_ < 1.0 else _outside(xd_, "d", violated)
+        s_o = xo if -1.0 < xo < 1.0 else _outside(xo, "o", violated)
+        s_t = xt if -1.0 < xt < 1.0 else _outside(xt, "t", violated)
         u_d = k_d * log((1.0 + s_d) / (1.0 - s_d))
         q_d = -k_t * log((1.0 + s_t) / (1.0 - s_t))
         r_d = k_o * log((1.0 + s_o) / (1.0 - s_o))
         xu = (u - u_d) / ru
         xq = (q - q_d) / rq
         xr = (r - r_d) / rr
-        s_u = _inside(xu, "u", violated)
-        s_q = _inside(xq, "q", violated)
-        s_r = _inside(xr, "r", violated)
+        s_u = xu if -1.0 < xu < 1.0 else _outside(xu, "u", violated)
+        s_q = xq if -1.0 < xq < 1.0 else _outside(xq, "q", violated)
+        s_r = xr if -1.0 < xr < 1.0 else _outside(xr, "r", violated)
         X = -k_u * log((1.0 + s_u) / (1.0 - s_u))
         M = -k_q * log((1.0 + s_q) / (1.0 - s_q))
         N = -k_r * log((1.0 + s_r) / (1.0 - s_r))
         return ((X, M, N), (e_d, e_o, e_t), (u_d, q_d, r_d),
-                (xd_, xo, xt, xu, xq, xr), rho, tuple(violated))
+                (xd_, xo, xt, xu, xq, xr), (rd, ro, rt, ru, rq, rr), tuple(violated))
 
 
 def admissibility_problems(params: PpcParams, pos: Sequence[float], R: Sequence[float],
