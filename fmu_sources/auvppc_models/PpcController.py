@@ -181,20 +181,27 @@ class PpcController(Fmi2Slave):
         t, xi, violated = self._pending
         mon = self._mon
         change = mon.update(t, xi, violated)
+        v = self._v
+        v[_OK] = not violated  # every step: a feedthrough read in between may have written it
+        v[_PEAKS] = mon.peaks
+        if change:  # rare: an episode starts or ends
+            self._episode(change, t, xi, violated)
+
+    def _episode(self, change, t, xi, violated):
+        """Log the start (``change`` > 0) or the end (< 0) of a funnel episode at ``t``; at a start,
+        write the counters and the first exit, which change only then."""
+        mon = self._mon
         if change > 0:
             self.log(f"{self.modelName} '{self.instance_name}': funnel exit #{mon.violations} at "
                      f"t = {t!r} s: {_detail(xi, violated)} >= 1; xi saturated at +-(1 - 1e-3) until it re-enters",
                      Fmi2Status.warning)
-        elif change < 0:
-            self.log(f"{self.modelName} '{self.instance_name}': back inside the funnel at t = {t!r} s",
-                     Fmi2Status.ok)
-        v = self._v
-        v[_OK] = not violated  # every step: a feedthrough read in between may have written it
-        v[_PEAKS] = mon.peaks
-        if change > 0:  # the counters and the first exit change only when an episode starts
+            v = self._v
             v[_VIOLATIONS] = mon.violations
             v[_FIRST_T] = mon.first_exit_time
             v[_FIRST_CH] = mon.first_exit_channel
+        else:
+            self.log(f"{self.modelName} '{self.instance_name}': back inside the funnel at t = {t!r} s",
+                     Fmi2Status.ok)
 
     def _hidden_state(self):
         return {"monitor": self._mon.get_state(), "strict": self._strict,
