@@ -120,7 +120,13 @@ def draw_waves(params: DisturbanceParams) -> tuple[tuple[tuple[float, float, flo
 def waves(t: float, table) -> tuple[float, ...]:
     """Wave wrench (X, Y, Z, K, M, N) at time ``t`` from :func:`draw_waves`."""
     sin = math.sin
-    return tuple([sum([a * sin(w * t + phi) for a, w, phi in dof]) for dof in table])
+    out = []
+    for dof in table:  # plain loops: a comprehension is a function call per DOF
+        acc = 0  # the additions of sum(), in its order: 0 + x_0 + x_1 + ... (int 0 for no sines)
+        for a, w, phi in dof:
+            acc = acc + a * sin(w * t + phi)
+        out.append(acc)
+    return tuple(out)
 
 
 class CurrentDrift:
@@ -134,13 +140,15 @@ class CurrentDrift:
         self.rng = random.Random(params.seed + GM_SEED_OFFSET)
         self.dV = 0.0
         self.dpsi = 0.0
+        # the params are frozen: whether the drift is on is known once (read twice per step)
+        self._active = params.gm_speed_sigma > 0.0 or params.gm_dir_sigma > 0.0
 
     @property
     def active(self) -> bool:
-        return self.params.gm_speed_sigma > 0.0 or self.params.gm_dir_sigma > 0.0
+        return self._active
 
     def advance(self, h: float) -> None:
-        if not self.active:
+        if not self._active:
             return
         P = self.params
         a = math.exp(-h / P.gm_tau)
@@ -151,7 +159,7 @@ class CurrentDrift:
     def current(self) -> tuple[float, float, float]:
         P = self.params
         cx, cy, cz = P.current_x, P.current_y, P.current_z
-        if not self.active:
+        if not self._active:
             return (cx, cy, cz)
         V = math.sqrt(cx * cx + cy * cy + cz * cz)
         if V == 0.0:
