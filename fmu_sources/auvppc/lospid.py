@@ -332,17 +332,17 @@ class LosPidLaw:
         # 4. surge speed command (slowed while turning) and loop
         u_raw = n1 * cx + n2 * cy + n3 * cz
         speed_sat = not P.u_min <= u_raw <= P.u_max
-        u_d = min(max(u_raw, P.u_min), P.u_max)
+        u_d = _clamp(u_raw, P.u_min, P.u_max)
         if b_n < 1.0:
-            u_d *= max(b_n, 0.0) ** P.turn_slowdown
+            u_d *= (0.0 if 0.0 > b_n else b_n) ** P.turn_slowdown  # max(b_n, 0.0), see _clamp
         e_u = u - u_d
         X_raw = -(g.Kp_u * e_u + g.Ki_u * I_u)
-        X = min(max(X_raw, -P.X_max), P.X_max)
+        X = _clamp(X_raw, -P.X_max, P.X_max)
         # 5. attitude PID
         M_raw = -(g.Kp_q * e_th + g.Kd_q * q + g.Ki_q * I_th)
         N_raw = -(g.Kp_r * e_ps + g.Kd_r * r + g.Ki_r * I_ps)
-        M = min(max(M_raw, -P.M_max), P.M_max)
-        N = min(max(N_raw, -P.N_max), P.N_max)
+        M = _clamp(M_raw, -P.M_max, P.M_max)
+        N = _clamp(N_raw, -P.N_max, P.N_max)
         # PPC's errors, for comparison
         e_d = math.sqrt(ex * ex + ey * ey + ez * ez)
         if e_d > 0.0:
@@ -372,6 +372,14 @@ class LosPidLaw:
         I_th = _integrate(I_th, e_th, h, M_raw, P.M_max, g.Ki_q)
         I_ps = _integrate(I_ps, e_ps, h, N_raw, P.N_max, g.Ki_r)
         return (t, xd, yd, zd, vx, vy, vz, zx, zy, zz, I_u, I_th, I_ps, True)
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    """``min(max(x, lo), hi)`` by the builtins' own comparisons (``max(a, b)`` is ``b if b > a
+    else a``, ``min(a, b)`` is ``b if b < a else a``), so the same result, NaN included, without
+    the builtins' argument parsing on every call."""
+    x = lo if lo > x else x
+    return hi if hi < x else x
 
 
 def _integrate(I: float, e: float, h: float, raw: float, lim: float, Ki: float) -> float:
