@@ -113,8 +113,10 @@ class Allocator:
          U2_min) = self._k
         U_rh2 = u * u + v * v
         U_rv2 = u * u + w * w
-        dr = -N / (xr_cr * max(U_rh2, U2_min))
-        ds = M / (xs_cs * max(U_rv2, U2_min))
+        # max(U2, U2_min) by the builtin's comparison (max(a, b) is b if b > a else a), without its
+        # argument parsing: the same result, NaN included
+        dr = -N / (xr_cr * (U2_min if U2_min > U_rh2 else U_rh2))
+        ds = M / (xs_cs * (U2_min if U2_min > U_rv2 else U_rv2))
         sat_r = abs(dr) > dmax_r
         sat_s = abs(ds) > dmax_s
         if sat_r:
