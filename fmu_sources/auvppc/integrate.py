@@ -71,7 +71,8 @@ def substeps(h: float, h_int: float) -> int:
 
     A relative slack of 1e-9 keeps h = h_int (up to rounding) one substep.
     """
-    return max(1, int(math.ceil(h / h_int * (1.0 - 1e-9))))
+    n = math.ceil(h / h_int * (1.0 - 1e-9))  # an int (OverflowError for inf, ValueError for NaN)
+    return n if n > 1 else 1  # max(1, n), without the builtin's per-call argument parsing
 
 
 def advance(step: Step, t: float, x: Sequence[float], U: Sequence[float], par: Any,
@@ -79,6 +80,8 @@ def advance(step: Step, t: float, x: Sequence[float], U: Sequence[float], par: A
     """Integrate ``[t, t + h]`` with :func:`substeps` equal calls of ``step``, landing
     exactly on ``t + h``; ``U`` is held constant (zero-order hold)."""
     n = substeps(h, h_int)
+    if n == 1:  # the usual step (h <= h_int): the loop's one call, the same arguments (t + 0 * dt is t + 0.0, h / 1 is h)
+        return step(t + 0.0, x, U, par, h)
     dt = h / n
     for i in range(n):
         x = step(t + i * dt, x, U, par, dt)
