@@ -21,6 +21,15 @@ processes on the machine slow it less than wall time): per run, the median of
 10 bursts; then the median over ``--repeat`` runs.  The variants are
 alternated, each run in a fresh child process (two pythonfmu FMUs with one
 script name cannot share a process).
+
+    python benchmarks/fmu_step.py --direct [--callgrind] [--steps N] [--models M ...]
+
+steps the slave *classes* directly from Python instead (no FMU, no C bridge), the way the bridge
+calls them (a fresh list of value references and one of values per call): ``ours`` against a no-op
+class (``floor``) and the pure-core loop (``core``), so ``ours - floor - core`` is the slave layer.
+With ``--callgrind`` each figure is instructions per step under ``valgrind --tool=callgrind``
+(deterministic, whatever the load: the difference of a run of 2N steps and one of N, divided by
+N, so start-up and imports cancel); without it, CPU microseconds per step.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -261,7 +271,101 @@ def core_us(sources: str, model: str, steps: int) -> float:
     return (time.thread_time() - c0) / steps * 1e6
 
 
-def _run_child(mode: str, path: Path, model: str, steps: int):
+# --------------------------------------------------------------------------- direct: the slave classes
+
+class _NoOp:
+    """The floor of the direct mode: the three callbacks doing nothing (as the floor FMU's)."""
+
+    def get_real(self, vrs):
+        return [0.0] * len(vrs)
+
+    def set_real(self, vrs, values):
+        pass
+
+    def do_step(self, current_time, step_size):
+        return True
+
+
+def direct_child(model: str, variant: str, steps: int) -> float:
+    """CPU microseconds per step of ``variant`` (ours, floor or core) of ``model`` stepped directly
+    (after 200 warm-up steps); under callgrind only the instruction count matters."""
+    if variant == "core":
+        return core_us(str(ROOT / "fmu_sources"), model, steps)
+    sys.path[:0] = [str(scripts(ROOT / "fmu_sources")), str(ROOT / "fmu_sources")]
+    import importlib
+
+    mod = importlib.import_module(model)
+    specs = mod.VARIABLES
+    r_in = [i for i, v in enumerate(specs) if v.causality == "input" and v.kind == "Real"]
+    r_out = [i for i, v in enumerate(specs) if v.causality == "output" and v.kind == "Real"]
+    start = {**(CTRL_INPUTS if model in ("PpcController", "LosPidController") else {}),
+             **(ALLOC_INPUTS if model == "WrenchAllocator" else {})}
+    xin = [start.get(specs[i].name, float(specs[i].start) if specs[i].start is not None else 0.0) for i in r_in]
+    s = getattr(mod, model)(instance_name="bench", resources=".", logger=0, visible=False)
+    s.setup_experiment(0.0, None, None)
+    s.enter_initialization_mode()
+    if r_in:
+        s.set_real(list(r_in), list(xin))
+    s.exit_initialization_mode()
+    if variant == "floor":
+        s = _NoOp()
+    setr, dostep, getr = s.set_real, s.do_step, s.get_real
+    k = 0
+
+    def loop(n: int) -> None:
+        nonlocal k
+        for _ in range(n):
+            if r_in:
+                setr(list(r_in), list(xin))
+            if dostep(k * H, H) is not True:
+                raise RuntimeError(f"{model}: do_step failed at step {k}")
+            getr(list(r_out))
+            k += 1
+
+    loop(200)
+    c0 = time.thread_time()
+    loop(steps)
+    return (time.thread_time() - c0) / steps * 1e6
+
+
+def _instructions(model: str, variant: str, steps: int) -> int:
+    """Instructions of a whole direct child of ``steps`` steps under callgrind."""
+    env = {**os.environ, "PYTHONHASHSEED": "0"}  # dict layouts, and so the counts, repeat
+    cp = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable,
+                         __file__, "--direct-child", model, variant, str(steps)],
+                        capture_output=True, text=True, timeout=1800, env=env)
+    if cp.returncode != 0:
+        raise RuntimeError(f"{model} {variant} under callgrind failed:\n{cp.stderr[-2000:]}")
+    m = re.search(r"Collected : (\d+)", cp.stderr)
+    if m is None:
+        raise RuntimeError(f"no 'Collected' line from callgrind:\n{cp.stderr[-2000:]}")
+    return int(m.group(1))
+
+
+def direct(models, steps: int, repeat: int, callgrind: bool) -> None:
+    unit = "instructions" if callgrind else "CPU us"
+    print(f"the slave classes stepped directly (no FMU, no C bridge), {unit} per step"
+          + (f" (runs of {2 * steps} and {steps} steps, difference / {steps})" if callgrind
+             else f", {steps} steps, median of {repeat} alternated runs"))
+    print(f"{'FMU':20s} {'floor':>10s} {'ours':>10s} {'core':>10s} {'layer':>10s}")
+    for m in models:
+        fig = {}
+        for variant in ("floor", "ours", "core"):
+            if callgrind:
+                fig[variant] = (_instructions(m, variant, 2 * steps) - _instructions(m, variant, steps)) / steps
+        if not callgrind:
+            runs = {v: [] for v in ("floor", "ours", "core")}
+            for _ in range(repeat):
+                for variant in runs:
+                    runs[variant].append(_run_child("--direct-child", m, variant, steps))
+            fig = {v: statistics.median(r) for v, r in runs.items()}
+        layer = fig["ours"] - fig["floor"] - fig["core"]
+        f = "{:10.0f}" if callgrind else "{:10.2f}"
+        print(f"{m:20s} " + " ".join(f.format(fig[v]) for v in ("floor", "ours", "core")) + " " + f.format(layer),
+              flush=True)
+
+
+def _run_child(mode: str, path, model: str, steps: int):
     cp = subprocess.run([sys.executable, __file__, mode, str(path), model, str(steps)], capture_output=True,
                         text=True, timeout=900)
     if cp.returncode != 0:
@@ -277,7 +381,13 @@ def main(argv=None) -> int:
     ap.add_argument("--models", nargs="*", default=list(MODELS))
     ap.add_argument("--child", nargs=3, metavar=("FMU", "MODEL", "STEPS"), help=argparse.SUPPRESS)
     ap.add_argument("--core", nargs=3, metavar=("SOURCES", "MODEL", "STEPS"), help=argparse.SUPPRESS)
+    ap.add_argument("--direct", action="store_true", help="step the slave classes directly (no FMU)")
+    ap.add_argument("--callgrind", action="store_true", help="with --direct: instructions per step, by callgrind")
+    ap.add_argument("--direct-child", nargs=3, metavar=("MODEL", "VARIANT", "STEPS"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.direct_child:
+        print(json.dumps(direct_child(args.direct_child[0], args.direct_child[1], int(args.direct_child[2]))))
+        return 0
     if args.child:
         print(json.dumps(child(args.child[0], args.child[1], int(args.child[2]))))
         return 0
@@ -287,6 +397,9 @@ def main(argv=None) -> int:
     unknown = sorted(set(args.models) - set(MODELS))
     if unknown:
         ap.error(f"unknown models {unknown}; choose from {list(MODELS)}")
+    if args.direct:
+        direct(args.models, args.steps, args.repeat, args.callgrind)
+        return 0
     if args.old is not None and not (args.old / "fmu_sources").is_dir():
         ap.error(f"--old {args.old}: no fmu_sources/ there; give the root of a checkout")
     with tempfile.TemporaryDirectory(prefix="fmu_step_") as tmp:
