@@ -28,6 +28,7 @@ class PlantSlave(AuvFmuBase):
     H_INT: ClassVar[float] = 0.001
     STEP_COST: ClassVar[str] = "seconds of computation"
     HINT = "a smaller h_int, or inputs of a physical magnitude"
+    _HOT = AuvFmuBase._HOT + ("_in_slice", "_advance")
     _advance: ClassVar[Callable[..., tuple]]
     _substeps: ClassVar[Callable[[float, float], int]]
 
@@ -58,22 +59,41 @@ class PlantSlave(AuvFmuBase):
         table order); a list or a tuple (the template copies it into the buffer)."""
         raise NotImplementedError
 
-    def _step_model(self, t: float, h: float) -> tuple | None:
+    def _step_model(self, t: float, h: float) -> Sequence | None:
+        """The outputs at ``t + h``.  The new state is checked only when the outputs are not
+        finite (or computing them raised): every state component is an output or enters one
+        (``_outputs_of``), so a non-finite state gives non-finite outputs, which the template
+        refuses through :meth:`_accept_step`, which names the state."""
         if h > self._h_max and self._refuse_costly_step(h):
             return None
         U = self._v[self._in_slice]
         x = self._advance(t, self._x, U, self._arg, h, self._h_int)
-        s = sum(x)
-        if not (s - s == 0.0):
-            # refused before the outputs are computed from it (some core functions raise on inf)
-            groups = ", ".join(dict.fromkeys(f"{v.name.split('.')[0]}.*" for v in self.VARIABLES
-                                             if v.causality == "output"))
-            self._error(f"doStep({t!r}, {h!r}) refused: the state, and so the outputs ({groups}), would not be "
-                        f"finite at t = {t + h!r} s for the finite {self._largest_inputs()}; reduce h_int or use "
-                        f"inputs of a physical magnitude (the state and the outputs stay those of t = {t!r} s)")
-            return None
         self._x_next = x
-        return self._outputs_of(x, U)
+        try:
+            return self._outputs_of(x, U)
+        except Exception:
+            # some core functions raise on inf: a non-finite state is refused as such
+            if self._refuse_non_finite_state(x, t, h):
+                return None
+            raise
+
+    def _accept_step(self, y: Sequence, t: float, h: float) -> bool:
+        """The template's, after the refusal of a non-finite state (which the outputs show)."""
+        if self._refuse_non_finite_state(self._x_next, t, h):
+            return False
+        return super()._accept_step(y, t, h)
+
+    def _refuse_non_finite_state(self, x: Sequence[float], t: float, h: float) -> bool:
+        """True, after logging why, if the state ``x`` at ``t + h`` is not finite."""
+        s = sum(x)
+        if s - s == 0.0:
+            return False
+        groups = ", ".join(dict.fromkeys(f"{v.name.split('.')[0]}.*" for v in self.VARIABLES
+                                         if v.causality == "output"))
+        self._error(f"doStep({t!r}, {h!r}) refused: the state, and so the outputs ({groups}), would not be "
+                    f"finite at t = {t + h!r} s for the finite {self._largest_inputs()}; reduce h_int or use "
+                    f"inputs of a physical magnitude (the state and the outputs stay those of t = {t!r} s)")
+        return True
 
     def _commit_step(self) -> None:
         self._x = self._x_next

@@ -167,6 +167,10 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
     license = "MIT"
     version = auvppc.__version__
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=200.0, step_size=0.001)
+    #: Class attributes the fast paths read, copied onto each instance by ``__init__``: CPython
+    #: 3.11 caches reads of instance attributes, not reads of class attributes through an
+    #: instance (each such read is a full lookup through the MRO).  A subclass extends it.
+    _HOT: ClassVar[tuple[str, ...]] = ("_step_out", "_step_n", "_commits")
     # what the FMU-state mixin needs from the call sequence
     _PHASES = PHASES
     _ERROR = ERROR
@@ -180,7 +184,6 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
             setattr(cls, name, value)
         cls._real_all = cls._kind_all["Real"]
         cls._real_step_settable = cls._kind_step_settable["Real"]
-        cls._has_inputs = cls._in_slice.stop > cls._in_slice.start
         cls._step_out = cls.STEP_OUTPUTS or cls._out_span
         cls._step_n = len(range(*cls._step_out.indices(len(cls.VARIABLES))))
         # the fast path skips the call of a commit hook the model does not define
@@ -206,8 +209,15 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
         self._set_key: list | None = None
         self._set_sl: slice | None = None
         self._set_n = -1
+        # False: a Real input may be non-finite (set so, or written by a path that did not look),
+        # and the next doStep checks every input (the slow path), setting it True if all are
+        # finite; the set fast path clears it when the values it stores do not sum finite
+        self._inputs_ok = False
         try:
-            self.modelName = type(self).__name__
+            cls = type(self)
+            for name in self._HOT:
+                setattr(self, name, getattr(cls, name))
+            self.modelName = cls.__name__
             doc = type(self).__doc__
             self.description = doc.strip().splitlines()[0] if doc else None
             register_all(self, self.VARIABLES, self._v)
@@ -358,19 +368,15 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
     # -- doStep ----------------------------------------------------------------
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            # Fast path: everything in order.  The inputs are checked by one sum (NaN and inf
-            # propagate), and so are the outputs the model computed, before they are written
-            # to the buffer and the model commits its state.
-            if (self._phase is STEP and 0.0 < step_size < _INF and -1e-9 <= current_time - self._t <= 1e-9
-                    and current_time + step_size <= self._t_stop_eff):
-                if self._has_inputs:
-                    s = sum(self._v[self._in_slice])
-                    if not (s - s == 0.0):
-                        return self._do_step_checked(current_time, step_size)
+            # Fast path: everything in order.  The inputs were checked as they were set (one sum
+            # per set: NaN and inf propagate; ``_inputs_ok``), and the outputs the model computed
+            # are checked by one sum before they are written to the buffer and the model commits.
+            if (self._phase is STEP and self._inputs_ok and 0.0 < step_size < _INF
+                    and -1e-9 <= current_time - self._t <= 1e-9 and current_time + step_size <= self._t_stop_eff):
                 y = self._step_model(current_time, step_size)
                 if y is None:
                     return False
-                s = sum(y)
+                s = sum(y, 0.0)
                 if s - s == 0.0 and len(y) == self._step_n:
                     self._v[self._step_out] = y
                     if self._commits:
@@ -418,6 +424,7 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
         if bad is not None:
             self._error(f"input {bad} is not finite; inputs must be finite numbers")
             return False
+        self._inputs_ok = True
         y = self._step_model(current_time, step_size)
         return False if y is None else self._accept_step(y, current_time, step_size)
 
@@ -528,6 +535,7 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
         if self._phase == TERMINATED:
             raise CallError("cannot set variables after fmi2Terminate; call fmi2Reset to run again")
         self._dirty = True
+        self._inputs_ok = False
 
     def get_real(self, vrs):
         # Fast path in step mode: the references the last checked call used, served by one slice
@@ -560,8 +568,15 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
             return [_NAN] * len(vrs)
 
     def set_real(self, vrs, values):
+        # Fast path in step mode: the references the last checked call used, written by one
+        # slice, and the values checked finite by one sum (a non-finite input is stored, and
+        # the next doStep's slow path names it).  A comparison or sum that cannot be made (an
+        # array, a string) takes the checked path.
         try:
             if vrs == self._set_key and self._phase is STEP and len(values) == self._set_n:
+                s = sum(values, 0.0)  # a float start skips sum's int loop
+                if not (s - s == 0.0):
+                    self._inputs_ok = False
                 self._dirty = True
                 sl = self._set_sl
                 if sl is not None:
@@ -578,6 +593,7 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
                 key = list(vrs)
                 self._set_key, self._set_sl, self._set_n = key, _contiguous(key), len(key)
                 self._dirty = True
+                self._inputs_ok = False
             else:
                 self._check_set(vrs, "Real", values)
             v = self._v
