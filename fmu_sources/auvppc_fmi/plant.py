@@ -29,6 +29,7 @@ class PlantSlave(AuvFmuBase):
     STEP_COST: ClassVar[str] = "seconds of computation"
     HINT = "a smaller h_int, or inputs of a physical magnitude"
     _HOT = AuvFmuBase._HOT + ("_in_slice", "_advance")
+    __slots__ = ("_x", "_x_next", "_par", "_arg", "_h_int", "_h_max")  # as the template's (AuvFmuBase)
     _advance: ClassVar[Callable[..., tuple]]
     _substeps: ClassVar[Callable[[float, float], int]]
 
@@ -67,7 +68,8 @@ class PlantSlave(AuvFmuBase):
         if h > self._h_max and self._refuse_costly_step(h):
             return None
         U = self._v[self._in_slice]
-        x = self._advance(t, self._x, U, self._arg, h, self._h_int)
+        advance = self._advance  # an instance attribute (``_HOT``): read as one, not looked up as a method
+        x = advance(t, self._x, U, self._arg, h, self._h_int)
         self._x_next = x
         try:
             return self._outputs_of(x, U)

@@ -171,6 +171,11 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
     #: 3.11 caches reads of instance attributes, not reads of class attributes through an
     #: instance (each such read is a full lookup through the MRO).  A subclass extends it.
     _HOT: ClassVar[tuple[str, ...]] = ("_step_out", "_step_n", "_commits")
+    #: The call sequence's own fields live in slots, not in the instance dict: with pythonfmu's
+    #: and the models' attributes that dict would pass CPython's 30 shared keys, become a plain
+    #: dict, and every attribute read and method lookup of the fast paths would miss its cache.
+    __slots__ = ("_v", "_phase", "_failed", "_dirty", "_t_start", "_t_stop", "_t_stop_eff", "_t", "_get_key",
+                 "_get_sl", "_get_more", "_set_key", "_set_sl", "_set_n", "_inputs_ok")
     # what the FMU-state mixin needs from the call sequence
     _PHASES = PHASES
     _ERROR = ERROR
