@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Microseconds per set + doStep + get of each FMU alone, against the bridge's floor.
 
-    python benchmarks/fmu_step.py [--steps 20000] [--repeat 5] [--old DIR] [--models M ...]
+    python benchmarks/fmu_step.py [--steps 20000] [--repeat 5] [--old DIR] [--best] [--models M ...]
 
 Per FMU, three builds are stepped the way the master steps them (raw ctypes
 ``fmi2SetReal`` of every Real input, ``fmi2DoStep`` at 1 ms, ``fmi2GetReal``
@@ -18,7 +18,8 @@ of every Real output, into preallocated arrays, no ``argtypes``):
 ``ours - floor - core`` is what the slave layer itself costs per step.  Each
 figure is CPU time of the stepping thread (``time.thread_time``: other
 processes on the machine slow it less than wall time): per run, the median of
-10 bursts; then the median over ``--repeat`` runs.  The variants are
+10 bursts; then the median over ``--repeat`` runs (with ``--best``, the fastest burst of all
+runs and the fastest core run instead: on a loaded machine, what the load adds is dropped).  The variants are
 alternated, each run in a fresh child process (two pythonfmu FMUs with one
 script name cannot share a process).
 
@@ -381,6 +382,8 @@ def main(argv=None) -> int:
     ap.add_argument("--models", nargs="*", default=list(MODELS))
     ap.add_argument("--child", nargs=3, metavar=("FMU", "MODEL", "STEPS"), help=argparse.SUPPRESS)
     ap.add_argument("--core", nargs=3, metavar=("SOURCES", "MODEL", "STEPS"), help=argparse.SUPPRESS)
+    ap.add_argument("--best", action="store_true",
+                    help="the fastest burst of all runs instead of the median (on a loaded machine)")
     ap.add_argument("--direct", action="store_true", help="step the slave classes directly (no FMU)")
     ap.add_argument("--callgrind", action="store_true", help="with --direct: instructions per step, by callgrind")
     ap.add_argument("--direct-child", nargs=3, metavar=("MODEL", "VARIANT", "STEPS"), help=argparse.SUPPRESS)
@@ -402,6 +405,7 @@ def main(argv=None) -> int:
         return 0
     if args.old is not None and not (args.old / "fmu_sources").is_dir():
         ap.error(f"--old {args.old}: no fmu_sources/ there; give the root of a checkout")
+    best = args.best
     with tempfile.TemporaryDirectory(prefix="fmu_step_") as tmp:
         tmp = Path(tmp)
         t0 = time.perf_counter()
@@ -410,7 +414,8 @@ def main(argv=None) -> int:
             variants["old"] = build(args.old.resolve() / "fmu_sources", tmp / "old", args.models)
         variants["ours"] = build(ROOT / "fmu_sources", tmp / "ours", args.models)
         print(f"built {sum(len(v) for v in variants.values())} FMUs in {time.perf_counter() - t0:.1f} s; "
-              f"{args.steps} steps of {H * 1e3:g} ms per run, median of {args.repeat} alternated runs, "
+              f"{args.steps} steps of {H * 1e3:g} ms per run, "
+              f"{'fastest burst' if best else 'median'} of {args.repeat} alternated runs, "
               f"CPU us per step (pid {os.getpid()})")
         cols = list(variants)
         sources = {"old": args.old.resolve() / "fmu_sources" if args.old is not None else None,
@@ -427,8 +432,12 @@ def main(argv=None) -> int:
                     runs[c].append(_run_child("--child", variants[c][m], m, args.steps))
                     if c != "floor":
                         cores[c].append(_run_child("--core", sources[c], m, args.steps))
-            med = {c: statistics.median(r["us"] for r in runs[c]) for c in cols}
-            core = {c: statistics.median(cores[c]) for c in ours}
+            if best:  # the fastest burst of any run, and the fastest core run: what load adds is dropped
+                med = {c: min(r["min_us"] for r in runs[c]) for c in cols}
+                core = {c: min(cores[c]) for c in ours}
+            else:
+                med = {c: statistics.median(r["us"] for r in runs[c]) for c in cols}
+                core = {c: statistics.median(cores[c]) for c in ours}
             layer = {c: med[c] - med["floor"] - core[c] for c in ours}
             for c in ours:
                 total[c] += layer[c]
