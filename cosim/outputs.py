@@ -139,6 +139,6 @@ def _report(out: Path, result: Any) -> list[str]:
     from .report import report_beside
 
     messages = getattr(result, "messages", None)
-    page = report_beside(out, messages)
+    page = report_beside(out, messages, getattr(result, "data", None))
     return (["messages.json"] if messages is not None and (out / "messages.json").exists() else []) + \
         (["report.html"] if page is not None else [])

@@ -67,8 +67,11 @@ def write_messages(folder: Path, messages: Mapping[str, Iterable[Any]]) -> Path:
     return write_text(Path(folder) / "messages.json", json.dumps({"messages": out}, indent=1) + "\n")
 
 
-def write_report(folder: Path | str) -> Path:
-    """Write ``<folder>/report.html`` for the run, comparison or campaign in ``folder``; return its path."""
+def write_report(folder: Path | str, data: Any = None) -> Path:
+    """Write ``<folder>/report.html`` for the run, comparison or campaign in ``folder``; return its path.
+
+    ``data``: for a run folder, the recording its ``results.csv`` was written from (the page is
+    then drawn from it, not from the file read back; :func:`~.run_page.run_page`)."""
     from ..engine.io import write_text
 
     folder = Path(folder)
@@ -84,19 +87,21 @@ def write_report(folder: Path | str) -> Path:
     else:
         from .run_page import run_page
 
-        text = run_page(folder)
+        text = run_page(folder, data=data)
     return write_text(folder / REPORT_FILE, text)
 
 
-def report_beside(folder: Path | str, messages: Mapping[str, Iterable[Any]] | None = None) -> Path | None:
-    """The commands' hook: ``messages.json`` (if given) and ``report.html`` in ``folder``.
+def report_beside(folder: Path | str, messages: Mapping[str, Iterable[Any]] | None = None,
+                  data: Any = None) -> Path | None:
+    """The commands' hook: ``messages.json`` (if given) and ``report.html`` in ``folder``
+    (``data``: a run's recording, as :func:`write_report` takes it).
 
     Any failure is logged as a warning and None returned: a report never fails or loses a run.
     """
     try:
         if messages is not None:
             write_messages(Path(folder), messages)
-        return write_report(folder)
+        return write_report(folder, data)
     except Exception as exc:  # the outputs are written already; the page is a view of them
         log.warning("report.html not written in %s: %s: %s", folder, type(exc).__name__, exc)
         return None

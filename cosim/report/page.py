@@ -10,7 +10,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["MAX_POINTS", "decimate", "esc", "fmt", "table", "page", "series"]
+__all__ = ["MAX_POINTS", "decimate", "kept_samples", "esc", "fmt", "nums", "table", "page", "series"]
 
 #: Points per plotted series above which a series is decimated (min/max per bucket, so that peaks
 #: and funnel exits survive).  2,000 points is far more than a plot is wide in pixels, and keeps
@@ -39,9 +39,16 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tupl
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
-    n = len(t)
+    idx = kept_samples(y, max_points)
+    return (t, y) if idx is None else (t[idx], y[idx])
+
+
+def kept_samples(y: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray | None:
+    """The indices :func:`decimate` keeps of ``y``, in order; None if it keeps every sample."""
+    y = np.asarray(y, dtype=float)
+    n = len(y)
     if n <= max_points:
-        return t, y
+        return None
     buckets = max(2, max_points // 2)
     edges = np.linspace(0, n, buckets + 1).astype(int)
     starts = edges[:-1][edges[1:] > edges[:-1]]   # the non-empty buckets
@@ -55,8 +62,7 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tupl
         hit = np.flatnonzero(finite == extreme.reduceat(finite, starts)[bucket])
         first = np.flatnonzero(np.diff(bucket[hit], prepend=-1))
         keep.append(hit[first])
-    idx = np.unique(np.concatenate(keep))
-    return t[idx], y[idx]
+    return np.unique(np.concatenate(keep))
 
 
 def _num(x: float) -> float | None:
@@ -66,11 +72,29 @@ def _num(x: float) -> float | None:
     return float(f"{x:.7g}")
 
 
-def series(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> dict[str, Any]:
-    """``{"t": [...], "y": [...], "n": samples recorded, "decimated": bool}`` of one series."""
-    td, yd = decimate(t, y, max_points)
-    return {"t": [_num(v) for v in td.tolist()], "y": [_num(v) for v in yd.tolist()], "n": int(len(t)),
-            "decimated": bool(len(td) < len(t))}
+def nums(values: Iterable[float]) -> list[float | None]:
+    """:func:`_num` of each of ``values`` (Python floats), in one comprehension: a report formats
+    about 240,000 of them."""
+    isfinite = math.isfinite
+    return [float(f"{x:.7g}") if isfinite(x) else None for x in values]
+
+
+def series(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS,
+           t_nums: Sequence[float | None] | None = None) -> dict[str, Any]:
+    """``{"t": [...], "y": [...], "n": samples recorded, "decimated": bool}`` of one series.
+
+    ``t_nums``, if given, is :func:`nums` of all of ``t``: the series of one recording share their
+    time column, which is then formatted once instead of once per series."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    idx = kept_samples(y, max_points)
+    if idx is None:
+        tt = list(t_nums) if t_nums is not None else nums(t.tolist())
+        yy = nums(y.tolist())
+    else:
+        tt = [t_nums[i] for i in idx.tolist()] if t_nums is not None else nums(t[idx].tolist())
+        yy = nums(y[idx].tolist())
+    return {"t": tt, "y": yy, "n": int(len(t)), "decimated": bool(len(tt) < len(t))}
 
 
 def esc(x: Any) -> str:

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .diagram import edges, svg
-from .page import MAX_POINTS, Markup, esc, fmt, page, series, table
+from .page import MAX_POINTS, Markup, esc, fmt, nums, page, series, table
 
 __all__ = ["read_results", "run_page"]
 
@@ -42,7 +42,8 @@ def _read_json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text(encoding="utf-8"))
 
 
-def _funnels(data: np.ndarray, ctrl: str, cparams: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def _funnels(data: np.ndarray, ctrl: str, cparams: Mapping[str, Any],
+             t_nums: list | None = None) -> dict[str, dict[str, Any]]:
     """Bounds per error variable: ``{"<ctrl>.err.e_d": {"lo": ..., "hi": ...}, "<ctrl>.xi.d": ...}``.
 
     rho from the recorded ``<ctrl>.rho.*`` when it was recorded, else from the controller's
@@ -67,7 +68,7 @@ def _funnels(data: np.ndarray, ctrl: str, cparams: Mapping[str, Any]) -> dict[st
             f = P.funnel(ch)
             rho = (f.rho_0 - f.rho_inf) * np.exp(-f.l * t) + f.rho_inf
         lo = np.full_like(t, P.rho_low) if ch == "d" else -rho
-        out[col] = {"channel": ch, "hi": series(t, rho), "lo": series(t, lo)}
+        out[col] = {"channel": ch, "hi": series(t, rho, t_nums=t_nums), "lo": series(t, lo, t_nums=t_nums)}
     for ch in CHANNELS:
         if f"{ctrl}.xi.{ch}" in names:
             out[f"{ctrl}.xi.{ch}"] = {"channel": ch, "const": 1.0}
@@ -126,8 +127,13 @@ def _messages(folder: Path, summary: Mapping[str, Any]) -> list[dict[str, str]]:
     return list(msgs)
 
 
-def run_page(folder: Path, messages_note: str = "") -> str:
+def run_page(folder: Path, messages_note: str = "", data: np.ndarray | None = None) -> str:
     """The HTML of the report page of the run in ``folder``.
+
+    ``data``, if given, is the recording ``results.csv`` was written from (the run's
+    :attr:`~cosim.engine.master.Result.data`): the page is drawn from it instead of the file read
+    back, the same numbers (the CSV holds each value's shortest round-trip text) without parsing
+    21 MB again.
 
     Raises
     ------
@@ -139,20 +145,21 @@ def run_page(folder: Path, messages_note: str = "") -> str:
 
     folder = Path(folder)
     system = load_system(folder / "system.toml")
-    data = read_results(folder / "results.csv")
+    data = read_results(folder / "results.csv") if data is None else data
     summary = _read_json(folder / "summary.json")
     found = roles(system)
     auv = bool(found)
     names = [n for n in data.dtype.names if n != "time"]
     t = data["time"]
     ctrl, cparams = controller_params(system)
-    funnels = _funnels(data, ctrl, cparams) if auv and len(t) else {}
+    t_nums = nums(np.asarray(t, dtype=float).tolist())  # the time column, formatted once for every series
+    funnels = _funnels(data, ctrl, cparams, t_nums) if auv and len(t) else {}
     exits = {}
     if auv:
         for ch, v in (summary.get("funnel") or {}).items():
             if v.get("first_exit_time") is not None:
                 exits[ch] = v["first_exit_time"]
-    variables = {n: series(t, data[n]) for n in names}
+    variables = {n: series(t, data[n], t_nums=t_nums) for n in names}
     decimated = sum(1 for v in variables.values() if v["decimated"])
     default = next((n for n in (f"{ctrl}.err.e_d", f"{ctrl}.xi.d") if n in variables), names[0] if names else "")
     comps = [(c.name, model_of(c)) for c in system.components]
