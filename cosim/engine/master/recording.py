@@ -146,6 +146,28 @@ class Recording:
         return data
 
 
+def _column_texts(col: np.ndarray) -> list[str]:
+    """The CSV text of each value of one column: ``str`` of its Python scalar (``tolist()`` gives
+    Python floats and ints, whose ``str`` is numpy's ``str`` of the scalar, the shortest text that
+    reads back to the same value); Booleans as 0/1, as int8.
+
+    A column that holds its value over many rows (a parameter, a held or slowly sampled output)
+    is formatted once per run of equal values (equal bit patterns, so 0.0 and -0.0 or two NaNs
+    are never merged) and the texts repeated: formatting a float is most of the writer's time.
+    """
+    if col.dtype == np.bool_:
+        col = col.astype(np.int8)
+    n = len(col)
+    if n > 1 and col.dtype.kind in "fiu" and col.dtype.itemsize in (1, 2, 4, 8):
+        bits = col.view(f"u{col.dtype.itemsize}")
+        starts = np.flatnonzero(bits[1:] != bits[:-1]) + 1
+        if 4 * len(starts) < n:  # few runs: format their first values only
+            starts = np.concatenate(([0], starts))
+            texts = np.array(list(map(str, col[starts].tolist())), dtype=object)
+            return np.repeat(texts, np.diff(np.append(starts, n))).tolist()
+    return list(map(str, col.tolist()))
+
+
 @dataclass
 class Result:
     """The outcome of :func:`cosim.engine.master.run`.
@@ -248,12 +270,12 @@ class Result:
         """
         data = self.data
         names = data.dtype.names
-        # tolist() gives Python floats and ints, whose str is numpy's str of the
-        # scalar (both the shortest round-trip repr); bools become 0/1 as in int8
-        cols = [(data[n].astype(np.int8) if data.dtype[n] == np.bool_ else data[n]).tolist() for n in names]
+        cols = [_column_texts(data[n]) for n in names]
         path = Path(path)
         with atomic_path(path) as tmp:
             with open(tmp, "w") as f:
                 f.write(",".join(f'"{n}"' for n in names) + "\n")
-                f.writelines(",".join(map(str, row)) + "\n" for row in zip(*cols))
+                if len(data):
+                    f.write("\n".join(map(",".join, zip(*cols))))
+                    f.write("\n")
         return path
