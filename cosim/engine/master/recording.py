@@ -168,6 +168,62 @@ def _column_texts(col: np.ndarray) -> list[str]:
     return list(map(str, col.tolist()))
 
 
+#: Floats whose text pyarrow's cast to string gives exactly as Python's ``repr``: finite, not
+#: integer-valued (``repr`` adds ".0"), 1e-4 <= |x| < 1e9 (outside, the two choose exponent notation
+#: differently).  Measured equal on 5.3 million values of every magnitude in the range (random bit
+#: patterns, powers, rounded decimals and their neighbours); every column is checked again on a sample.
+_ARROW_RANGE = (1e-4, 1e9)
+#: Every this many rows (and the last) a column's pyarrow texts are compared with ``repr``.
+_CHECK_EVERY = 61
+
+
+def _arrow_column(col: np.ndarray):
+    """The CSV texts of one column (as :func:`_column_texts`) as a pyarrow string array: pyarrow
+    formats the values in C (a third of the time of ``repr``); the values it would write otherwise
+    than Python are formatted by :func:`_column_texts`.  None if a sampled value disagrees (a pyarrow
+    that formats differently), for the caller to fall back to Python."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if col.dtype == np.bool_:
+        col = col.astype(np.int8)
+    if col.dtype.kind == "f":
+        col = col.astype(np.float64)  # Python's text of a float32 is that of the float64 it widens to
+    texts = pa.array(col).cast(pa.string())
+    if col.dtype.kind == "f":
+        a = np.abs(col)
+        with np.errstate(invalid="ignore"):
+            python = ~((a >= _ARROW_RANGE[0]) & (a < _ARROW_RANGE[1]) & (col != np.floor(col)))
+        if python.any():
+            texts = pc.replace_with_mask(texts, pa.array(python), pa.array(_column_texts(col[python]), pa.string()))
+    n = len(col)
+    sample = np.append(np.arange(0, n, _CHECK_EVERY), n - 1)
+    if texts.take(pa.array(sample)).to_pylist() != list(map(str, col[sample].tolist())):
+        return None
+    return texts
+
+
+def _write_rows(f, data: np.ndarray) -> None:
+    """The rows of ``data`` as CSV text into the text file ``f`` (after its header): each column's
+    texts by :func:`_arrow_column` joined by pyarrow's CSV writer (no quoting: the texts are
+    numbers), or, without pyarrow, joined in Python."""
+    names = data.dtype.names
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        pa = None
+    cols = [_arrow_column(data[n]) for n in names] if pa is not None else [None]
+    if any(c is None for c in cols):
+        cols = [_column_texts(data[n]) for n in names]
+        f.write("\n".join(map(",".join, zip(*cols))))
+        f.write("\n")
+        return
+    f.flush()
+    table = pa.table(cols, names=[f"c{i}" for i in range(len(cols))])
+    pacsv.write_csv(table, f.buffer, pacsv.WriteOptions(include_header=False, quoting_style="none"))
+
+
 @dataclass
 class Result:
     """The outcome of :func:`cosim.engine.master.run`.
@@ -263,19 +319,19 @@ class Result:
         ``str`` of its scalar: the shortest text that reads back to the same
         float64), written column-wise: fmpy's writer indexes the array cell by
         cell, about 1 us a value, which for the paper's 20,001 rows took longer
-        than the figures.  Written to a temporary file beside ``path`` and
+        than the figures; ``repr`` of each value still took 0.9 s of them, so
+        pyarrow formats the values whose text it gives as Python does
+        (:func:`_arrow_column`).  Written to a temporary file beside ``path`` and
         renamed into place, so a reader never sees a half-written file.
         Boolean columns are written as 0/1 (``read_csv`` parses every column as
         a number).
         """
         data = self.data
         names = data.dtype.names
-        cols = [_column_texts(data[n]) for n in names]
         path = Path(path)
         with atomic_path(path) as tmp:
             with open(tmp, "w") as f:
                 f.write(",".join(f'"{n}"' for n in names) + "\n")
                 if len(data):
-                    f.write("\n".join(map(",".join, zip(*cols))))
-                    f.write("\n")
+                    _write_rows(f, data)
         return path
