@@ -27,13 +27,20 @@ from .metrics import funnel_rho
 _ERROR_ROWS = (("e_d", "d", "$e_d$ [m]"), ("e_o", "o", "$e_o$ [-]"), ("e_t", "t", "$e_t$ [-]"))
 
 
+#: zlib level of the PNGs: the same pixels as the default 6, about 10 % larger files, a third less
+#: time in the encoder (for the paper's two figures, 0.14 -> 0.09 s).
+PNG_COMPRESS_LEVEL = 1
+
+
 def save(fig, path, dpi: int = 110) -> None:
     """``fig.savefig`` to a temporary file beside ``path``, renamed into place
-    (:func:`cosim.engine.io.atomic_path`): a reader never sees half a figure."""
+    (:func:`cosim.engine.io.atomic_path`): a reader never sees half a figure.
+    A PNG is compressed at :data:`PNG_COMPRESS_LEVEL`."""
     from ..engine.io import atomic_path
 
+    png = Path(path).suffix.lower() == ".png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi)
+        fig.savefig(tmp, dpi=dpi, **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if png else {}))
 
 
 def _plt():
