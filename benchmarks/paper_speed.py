@@ -137,7 +137,8 @@ def time_cli(scenario: str, stop_time: float | None, repeat: int) -> list[tuple[
 def time_outputs(system, repeat: int) -> dict[str, list[tuple[float, float]]]:
     """(wall, CPU) [s] of each part of what ``cosim run`` writes after the loop, in this process:
     results.csv; summary.json, the figures and report.html together (as ``run`` writes them, into a
-    folder that holds results.csv and system.toml); and report.html alone, written again."""
+    folder that holds results.csv and system.toml); and report.html alone, written again (from the
+    recording in memory, as ``run`` writes it)."""
     import tempfile
 
     from cosim.engine.io import write_text
@@ -153,7 +154,7 @@ def time_outputs(system, repeat: int) -> dict[str, list[tuple[float, float]]]:
             write_text(Path(tmp) / "system.toml", dump_system(r.system))
             for label, call in (("results.csv", lambda: r.write_csv(Path(tmp) / "results.csv")),
                                 ("summary.json + figures + report.html", lambda: write_outputs(r, system, Path(tmp))),
-                                ("report.html alone", lambda: write_report(Path(tmp)))):
+                                ("report.html alone", lambda: write_report(Path(tmp), r.data))):
                 w0, c0 = time.perf_counter(), time.process_time()
                 call()
                 parts[label].append((time.perf_counter() - w0, time.process_time() - c0))
