@@ -102,6 +102,9 @@ class Board:
         self.units = list(units)
         self._mm = mmap.mmap(-1, mmap.PAGESIZE)
         self.ints = (ctypes.c_int64 * 4).from_buffer(self._mm)
+        #: the same integers through a memoryview, whose store is cheaper than the ctypes array's
+        #: (about 30 ns of the publishing wrapper's 170 ns, on every FMI call of the loop)
+        self._codes = memoryview(self._mm).cast("q")
         self.tv = ctypes.c_double.from_buffer(self._mm, 32)
         self.ints[0] = -1
 
@@ -129,7 +132,7 @@ class Board:
 
     def publishing(self, unit: int, functions: dict[str, Callable[..., int]]) -> dict[str, Callable[..., int]]:
         """``functions`` (the raw FMI functions of the loop), each publishing its code first."""
-        ints = self.ints
+        ints = self._codes
 
         def wrap(f: Callable[..., int], code: int) -> Callable[..., int]:
             def call(*a, _f=f, _c=code, _i=ints):
