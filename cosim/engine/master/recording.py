@@ -146,6 +146,84 @@ class Recording:
         return data
 
 
+def _column_texts(col: np.ndarray) -> list[str]:
+    """The CSV text of each value of one column: ``str`` of its Python scalar (``tolist()`` gives
+    Python floats and ints, whose ``str`` is numpy's ``str`` of the scalar, the shortest text that
+    reads back to the same value); Booleans as 0/1, as int8.
+
+    A column that holds its value over many rows (a parameter, a held or slowly sampled output)
+    is formatted once per run of equal values (equal bit patterns, so 0.0 and -0.0 or two NaNs
+    are never merged) and the texts repeated: formatting a float is most of the writer's time.
+    """
+    if col.dtype == np.bool_:
+        col = col.astype(np.int8)
+    n = len(col)
+    if n > 1 and col.dtype.kind in "fiu" and col.dtype.itemsize in (1, 2, 4, 8):
+        bits = col.view(f"u{col.dtype.itemsize}")
+        starts = np.flatnonzero(bits[1:] != bits[:-1]) + 1
+        if 4 * len(starts) < n:  # few runs: format their first values only
+            starts = np.concatenate(([0], starts))
+            texts = np.array(list(map(str, col[starts].tolist())), dtype=object)
+            return np.repeat(texts, np.diff(np.append(starts, n))).tolist()
+    return list(map(str, col.tolist()))
+
+
+#: Floats whose text pyarrow's cast to string gives exactly as Python's ``repr``: finite, not
+#: integer-valued (``repr`` adds ".0"), 1e-4 <= |x| < 1e9 (outside, the two choose exponent notation
+#: differently).  Measured equal on 5.3 million values of every magnitude in the range (random bit
+#: patterns, powers, rounded decimals and their neighbours); every column is checked again on a sample.
+_ARROW_RANGE = (1e-4, 1e9)
+#: Every this many rows (and the last) a column's pyarrow texts are compared with ``repr``.
+_CHECK_EVERY = 61
+
+
+def _arrow_column(col: np.ndarray):
+    """The CSV texts of one column (as :func:`_column_texts`) as a pyarrow string array: pyarrow
+    formats the values in C (a third of the time of ``repr``); the values it would write otherwise
+    than Python are formatted by :func:`_column_texts`.  None if a sampled value disagrees (a pyarrow
+    that formats differently), for the caller to fall back to Python."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if col.dtype == np.bool_:
+        col = col.astype(np.int8)
+    if col.dtype.kind == "f":
+        col = col.astype(np.float64)  # Python's text of a float32 is that of the float64 it widens to
+    texts = pa.array(col).cast(pa.string())
+    if col.dtype.kind == "f":
+        a = np.abs(col)
+        with np.errstate(invalid="ignore"):
+            python = ~((a >= _ARROW_RANGE[0]) & (a < _ARROW_RANGE[1]) & (col != np.floor(col)))
+        if python.any():
+            texts = pc.replace_with_mask(texts, pa.array(python), pa.array(_column_texts(col[python]), pa.string()))
+    n = len(col)
+    sample = np.append(np.arange(0, n, _CHECK_EVERY), n - 1)
+    if texts.take(pa.array(sample)).to_pylist() != list(map(str, col[sample].tolist())):
+        return None
+    return texts
+
+
+def _write_rows(f, data: np.ndarray) -> None:
+    """The rows of ``data`` as CSV text into the text file ``f`` (after its header): each column's
+    texts by :func:`_arrow_column` joined by pyarrow's CSV writer (no quoting: the texts are
+    numbers), or, without pyarrow, joined in Python."""
+    names = data.dtype.names
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        pa = None
+    cols = [_arrow_column(data[n]) for n in names] if pa is not None else [None]
+    if any(c is None for c in cols):
+        cols = [_column_texts(data[n]) for n in names]
+        f.write("\n".join(map(",".join, zip(*cols))))
+        f.write("\n")
+        return
+    f.flush()
+    table = pa.table(cols, names=[f"c{i}" for i in range(len(cols))])
+    pacsv.write_csv(table, f.buffer, pacsv.WriteOptions(include_header=False, quoting_style="none"))
+
+
 @dataclass
 class Result:
     """The outcome of :func:`cosim.engine.master.run`.
@@ -241,19 +319,19 @@ class Result:
         ``str`` of its scalar: the shortest text that reads back to the same
         float64), written column-wise: fmpy's writer indexes the array cell by
         cell, about 1 us a value, which for the paper's 20,001 rows took longer
-        than the figures.  Written to a temporary file beside ``path`` and
+        than the figures; ``repr`` of each value still took 0.9 s of them, so
+        pyarrow formats the values whose text it gives as Python does
+        (:func:`_arrow_column`).  Written to a temporary file beside ``path`` and
         renamed into place, so a reader never sees a half-written file.
         Boolean columns are written as 0/1 (``read_csv`` parses every column as
         a number).
         """
         data = self.data
         names = data.dtype.names
-        # tolist() gives Python floats and ints, whose str is numpy's str of the
-        # scalar (both the shortest round-trip repr); bools become 0/1 as in int8
-        cols = [(data[n].astype(np.int8) if data.dtype[n] == np.bool_ else data[n]).tolist() for n in names]
         path = Path(path)
         with atomic_path(path) as tmp:
             with open(tmp, "w") as f:
                 f.write(",".join(f'"{n}"' for n in names) + "\n")
-                f.writelines(",".join(map(str, row)) + "\n" for row in zip(*cols))
+                if len(data):
+                    _write_rows(f, data)
         return path
