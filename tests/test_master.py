@@ -373,3 +373,52 @@ def test_paper_scenario_initializes_the_controller_with_the_real_pose(fmu_dir):
     assert np.linalg.norm(p) > 10 and np.linalg.norm(pd) > 10
     assert row0["controller.err.e_d"] == pytest.approx(np.linalg.norm(pd - p), rel=1e-12)
     assert r.steps == 50 and r.column("controller.funnel.violations")[-1] == 0
+
+
+@pytest.mark.parametrize("writer", ["pyarrow", "python"])
+def test_csv_writer_gives_fmpys_bytes_on_hostile_columns(toy_fmu_dir, tmp_path, monkeypatch, writer):
+    """Both paths of the CSV writer (pyarrow's formatting where it equals Python's, and Python's
+    own) give fmpy.util.write_csv's bytes on columns built to catch them out: values of every
+    magnitude and random bit patterns, runs of held values (formatted once per run), 0.0 and -0.0
+    alternating and in runs, NaN and infinity runs, integers at their extremes and Booleans."""
+    import dataclasses
+
+    from fmpy.util import write_csv
+
+    from cosim.engine.master import recording
+
+    if writer == "python":
+        monkeypatch.setattr(recording, "_arrow_column", lambda col: None)
+    r = run(toy_system(toy_fmu_dir, interval=0.1))
+    n = 3001
+    rng = np.random.default_rng(7)
+    bits = rng.integers(0, 2 ** 63, n, dtype=np.uint64).view(np.float64)
+    wide = rng.uniform(-1.0, 1.0, n) * 10.0 ** rng.integers(-320, 300, n)
+    near = np.concatenate([np.array([1e-4, 1e9, -1e-4, -1e9, 1e-4 * (1 - 2 ** -52), 1e9 * (1 - 2 ** -53), 0.5, 2.5]),
+                           rng.uniform(1e-5, 1e10, n - 8)])
+    held = np.repeat(rng.uniform(-5, 5, n // 100 + 1), 100)[:n]
+    zeros = np.where(np.arange(n) % 2 == 0, 0.0, -0.0)
+    zero_runs = np.repeat(np.array([0.0, -0.0] * (n // 50 + 1)), 25)[:n]
+    special = np.repeat(np.array([math.nan, math.inf, -math.inf, 1.0, -0.0] * (n // 150 + 1)), 30)[:n]
+    data = np.zeros(n, dtype=[("time", np.float64), ("a.bits", np.float64), ("a.wide", np.float64),
+                              ("a.near", np.float64), ("a.held", np.float64), ("a.zeros", np.float64),
+                              ("a.zero_runs", np.float64), ("a.special", np.float64), ("a.i64", np.int64),
+                              ("a.i32", np.int32), ("a.b", np.bool_)])
+    data["time"] = np.arange(n) * 1e-3
+    for name, col in (("a.bits", bits), ("a.wide", wide), ("a.near", near), ("a.held", held), ("a.zeros", zeros),
+                      ("a.zero_runs", zero_runs), ("a.special", special)):
+        data[name] = col
+    data["a.i64"] = np.where(np.arange(n) % 3 == 0, np.iinfo(np.int64).max, np.iinfo(np.int64).min + np.arange(n))
+    data["a.i32"] = np.repeat(np.array([np.iinfo(np.int32).min, 0, np.iinfo(np.int32).max] * (n // 30 + 1)), 10)[:n]
+    data["a.b"] = (np.arange(n) // 7) % 2 == 0
+    mine = dataclasses.replace(r, data=data).write_csv(tmp_path / "mine.csv").read_bytes()
+    write_csv(str(tmp_path / "fmpy.csv"), data.astype([(c, np.int8 if data.dtype[c] == np.bool_ else data.dtype[c])
+                                                       for c in data.dtype.names]))
+    theirs = (tmp_path / "fmpy.csv").read_bytes()
+    if mine != theirs:  # name the first differing line
+        a, b = mine.decode().splitlines(), theirs.decode().splitlines()
+        k = next(i for i, (x, y) in enumerate(zip(a, b)) if x != y)
+        pytest.fail(f"line {k}: {a[k]!r} != fmpy's {b[k]!r}")
+    back = read_csv(tmp_path / "mine.csv")
+    for name in ("a.bits", "a.wide", "a.near", "a.zeros"):
+        assert_array_equal(back[name], data[name], err_msg=name)
