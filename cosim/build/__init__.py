@@ -26,6 +26,7 @@ import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 log = logging.getLogger(__name__)
 
@@ -106,25 +107,29 @@ def stamp_of(fmu: Path) -> dict | None:
         return None
 
 
-def is_up_to_date(model: str, dest: Path | None = None) -> bool:
+def is_up_to_date(model: str, dest: Path | None = None, digest: str | None = None) -> bool:
+    """Whether ``dest``'s FMU of ``model`` carries the stamp of the current sources
+    (``digest``: their :func:`source_hash`, if already computed)."""
     stamp = stamp_of(_dest(dest) / f"{model}.fmu")
-    return stamp is not None and stamp.get("sha256") == source_hash(model)
+    return stamp is not None and stamp.get("sha256") == (digest or source_hash(model))
 
 
-def build_one(model: str, dest: Path | None = None, force: bool = False) -> BuildReport:
-    """Build ``model`` into ``dest`` unless it is up to date; validate it."""
+def build_one(model: str, dest: Path | None = None, force: bool = False, digest: str | None = None) -> BuildReport:
+    """Build ``model`` into ``dest`` unless it is up to date; validate it (``digest``: the
+    sources' :func:`source_hash`, if already computed)."""
+    dest = _dest(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    target = dest / f"{model}.fmu"
+    digest = digest or source_hash(model)
+    if not force and is_up_to_date(model, dest, digest):
+        write_ports(model, target)
+        return BuildReport(model, target, False, 0.0)
+    # the builder and the validator only when building (an up-to-date check is every run's start)
     from fmpy.validation import validate_fmu
     from pythonfmu.builder import FmuBuilder
 
     import auvppc
 
-    dest = _dest(dest)
-    dest.mkdir(parents=True, exist_ok=True)
-    target = dest / f"{model}.fmu"
-    digest = source_hash(model)
-    if not force and is_up_to_date(model, dest):
-        write_ports(model, target)
-        return BuildReport(model, target, False, 0.0)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="auvppc_build_") as tmp:
         tmp = Path(tmp)
@@ -213,13 +218,15 @@ def write_ports(model: str, fmu: Path) -> Path | None:
     return path
 
 
-def build_all(dest: Path | None = None, force: bool = False, models=MODELS) -> list[BuildReport]:
-    """Build (or skip, if up to date) every FMU; raise BuildError listing failures."""
+def build_all(dest: Path | None = None, force: bool = False, models=MODELS,
+              digests: Mapping[str, str] | None = None) -> list[BuildReport]:
+    """Build (or skip, if up to date) every FMU; raise BuildError listing failures
+    (``digests``: the models' :func:`source_hash` by name, if already computed)."""
     dest = _dest(dest)
     reports, errors = [], []
     for m in models:
         try:
-            reports.append(build_one(m, dest, force))
+            reports.append(build_one(m, dest, force, (digests or {}).get(m)))
         except BuildError as exc:
             errors.append(str(exc))
     if errors:
@@ -239,13 +246,14 @@ def ensure_built(dest: Path | None = None) -> Path:
     from ..engine.io import OutputDirError, check_writable
 
     dest = _dest(dest)
-    if not all(is_up_to_date(m, dest) for m in MODELS):
+    digests = {m: source_hash(m) for m in MODELS}  # each model's sources read once per call
+    if not all(is_up_to_date(m, dest, digests[m]) for m in MODELS):
         try:
             check_writable(dest, [f"{m}.fmu" for m in MODELS])
         except OutputDirError as exc:
             raise OutputDirError(f"cannot build the FMUs: {str(exc).split('; choose')[0]}; set AUV_COSIM_HOME "
                                  f"(or --home) or COSIM_FMU_DIR to a writable directory") from None
-    for r in build_all(dest):
+    for r in build_all(dest, digests=digests):
         if r.built:
             log.info("built %s in %.1f s", r.path, r.seconds)
     return dest
