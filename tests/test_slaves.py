@@ -314,3 +314,32 @@ def test_the_getter_and_setter_fast_paths_agree_with_the_checked_ones():
         assert s.do_step(0.01 * k, 0.01) and t.do_step(0.01 * k, 0.01)
     s.set_real(tau, [1.0, 2.0])                                # too few values: refused, nothing resized
     assert len(s._v) == len(mod.VARIABLES) and "3 value references but 2 values" in _errors(s)[-1]
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("path", ["new references", "same references", "restored state"])
+def test_a_non_finite_input_is_refused_by_the_next_step_whatever_path_stored_it(bad, path):
+    """The template checks inputs as they are set (one sum per call, a flag the step reads): a
+    non-finite value stored by the checked setter (new references), by the fast one (the references
+    of the last call) or by restoring a state that held it, is refused by the next doStep, which
+    names it; a finite value set again steps on."""
+    model, name = "AuvPlant", "tau.M"
+    mod, s = _ready(model)
+    vr = _vr(mod, model)
+    both = [vr["tau.X"], vr[name]]
+    if path == "new references":
+        s.set_real([vr[name]], [bad])
+    elif path == "same references":
+        s.set_real(both, [0.0, 0.0])
+        assert s.do_step(0.01, 0.01) is True, _errors(s)
+        s.set_real(both, [0.0, bad])
+    else:
+        s.set_real([vr[name]], [bad])
+        blob = type(s)._fmu_state_to_bytes(s._get_fmu_state())
+        s.set_real([vr[name]], [0.0])
+        s._set_fmu_state(type(s)._fmu_state_from_bytes(blob))
+    t = s._t
+    assert s.do_step(t, 0.01) is False
+    assert f"input {name}" in _errors(s)[-1] and "not finite" in _errors(s)[-1], _errors(s)
+    s.set_real([vr[name]], [0.5])
+    assert s.do_step(t, 0.01) is True, _errors(s)

@@ -53,6 +53,16 @@ def _stop_bound(t_stop: float | None) -> float:
     return _INF if t_stop is None else t_stop + 1e-9 * max(1.0, abs(t_stop))
 
 
+def _finite_sum(values) -> bool:
+    """Whether ``values`` are numbers that sum finite (NaN and inf propagate through the sum);
+    False for anything that cannot be summed."""
+    try:
+        x = sum(values, 0.0)
+    except TypeError:
+        return False
+    return x - x == 0.0
+
+
 def _contiguous(vrs: list) -> slice | None:
     """``slice(a, b)`` if ``vrs`` is exactly ``a, a + 1, ..., b - 1``, else None."""
     if not vrs:
@@ -598,7 +608,8 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
                 key = list(vrs)
                 self._set_key, self._set_sl, self._set_n = key, _contiguous(key), len(key)
                 self._dirty = True
-                self._inputs_ok = False
+                if not _finite_sum(values):  # finite values keep what was known of the other inputs
+                    self._inputs_ok = False
             else:
                 self._check_set(vrs, "Real", values)
             v = self._v
@@ -606,6 +617,10 @@ class AuvFmuBase(StateMixin, _PyFmuSlave):
                 v[i] = x
         except Exception as exc:
             self._fail("fmi2SetReal", exc)
+
+    def _inputs_finite(self) -> bool:
+        """Whether every Real input holds a finite number (what ``_inputs_ok`` caches)."""
+        return _finite_sum(self._v[self._in_slice])
 
     def _held(self, vrs, kind: str, conv) -> list:
         """The held values of ``vrs`` converted by ``conv``; the fallback

@@ -56,7 +56,7 @@ class StateMixin:
         # carries: the fast paths test ``self._phase is STEP``
         self._phase = self._PHASES[s["phase"]]
         self._dirty, self._t = s["dirty"], s["t"]
-        self._inputs_ok = False  # the restored inputs: the next doStep checks them all
+        self._inputs_ok = self._inputs_finite()  # the restored inputs, checked once here
         self._t_start, self._t_stop, self._failed = s["t_start"], s["t_stop"], s["failed"]
         self._t_stop_eff = self._stop_bound(self._t_stop)
         try:
