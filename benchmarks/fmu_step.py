@@ -392,8 +392,10 @@ def main(argv=None) -> int:
         print(json.dumps(direct_child(args.direct_child[0], args.direct_child[1], int(args.direct_child[2]))))
         return 0
     if args.child:
-        print(json.dumps(child(args.child[0], args.child[1], int(args.child[2]))))
-        return 0
+        print(json.dumps(child(args.child[0], args.child[1], int(args.child[2]))), flush=True)
+        # pythonfmu 0.7.0's library destructor reads freed memory at exit ("corrupted double-linked
+        # list" aborts, docs/facts.md); the figures are printed, so leave before it runs
+        os._exit(0)
     if args.core:
         print(json.dumps(core_us(args.core[0], args.core[1], int(args.core[2]))))
         return 0
