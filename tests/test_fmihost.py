@@ -401,3 +401,28 @@ def test_extracted_fmu_is_private_and_cleaned(tiny3):
     assert fmi.resource_path(d).endswith(os.sep) and "%" not in str(d)
     fmi.cleanup_extracted()
     assert not d.exists()
+
+
+@pytest.mark.parametrize("layout, held", [
+    ("other platform", "binaries/ holds: darwin64/Fmi3Tiny.dylib, x86_64-windows/Fmi3Tiny.dll"),
+    ("empty folder", "its binaries/ folder is empty"),
+    ("no folder", "the FMU has no binaries/ folder (a source-only FMU: compile it for this platform)"),
+])
+def test_a_binary_that_is_not_there_names_what_the_fmu_holds(tiny3, tmp_path, layout, held):
+    """The load error of an FMU without this platform's binary says what its binaries/ folder holds,
+    so that a missing platform, a missing file and a source-only FMU read differently."""
+    fmu = tmp_path / "Fmi3Tiny.fmu"
+    with zipfile.ZipFile(tiny3) as zin, zipfile.ZipFile(fmu, "w") as zout:
+        for zi in zin.infolist():
+            if not zi.filename.startswith("binaries/"):
+                zout.writestr(zi, zin.read(zi))
+        if layout == "other platform":
+            zout.writestr("binaries/darwin64/Fmi3Tiny.dylib", b"\0")
+            zout.writestr("binaries/x86_64-windows/Fmi3Tiny.dll", b"\0")
+        elif layout == "empty folder":
+            zout.writestr("binaries/", b"")
+    with LogSink() as sink:
+        with pytest.raises(fmi.LoadError) as e:
+            fmi.instantiate(fmu, "tiny", sink)
+    assert e.value.call == "load" and "cannot load the FMU's binary for this platform" in str(e.value)
+    assert str(e.value).endswith(held), str(e.value)

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Sequence, Union
 
 from .archive import resource_uri
-from .instance import BaseInstance, LoadError, StepResult
+from .instance import BaseInstance, LoadError, StepResult, binary_load_error
 from .logger import LogSink, fmi2_callbacks
 from .status import DISCARD, OK, WARNING
 
@@ -51,7 +51,7 @@ class Library2:
             self.slave = FMU2Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cosim")
         except Exception as exc:
-            raise LoadError("load", f"cannot load the FMU's binary for this platform: {exc}") from exc
+            raise binary_load_error(self.unzip_dir, exc) from exc
         #: the raw FMI functions by name (fmpy's prototypes)
         self.functions: dict[str, Any] = self.slave._functions
         self.is_pythonfmu = (md.generationTool or "").startswith("PythonFMU")

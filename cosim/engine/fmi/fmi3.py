@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple, Sequence, Union
 
 from .archive import resource_path
-from .instance import BaseInstance, LoadError, StepResult
+from .instance import BaseInstance, LoadError, StepResult, binary_load_error
 from .logger import LogSink, fmi3_logger, route3, unroute
 from .status import WARNING
 
@@ -84,7 +84,7 @@ class Library3:
             self.slave = FMU3Slave(guid=md.guid, unzipDirectory=self.unzip_dir,
                                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="cosim")
         except Exception as exc:
-            raise LoadError("load", f"cannot load the FMU's binary for this platform: {exc}") from exc
+            raise binary_load_error(self.unzip_dir, exc) from exc
         #: the raw FMI functions by name (fmpy's prototypes)
         self.functions: dict[str, Any] = self.slave._functions
 

@@ -5,6 +5,7 @@ call after fatal, the log of the instance, and the checked level that raises
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 from ..errors import CosimError
@@ -21,6 +22,23 @@ class LoadError(RuntimeError):
         self.call = call
         self.detail = detail
         super().__init__(f"{call}: {detail}")
+
+
+def binary_load_error(unzip_dir: str, exc: BaseException) -> LoadError:
+    """The :class:`LoadError` of a binary that did not load (``exc``, the loader's error), with what
+    the extracted FMU's ``binaries/`` folder holds, so that a missing platform, a missing file and a
+    library that fails to link read differently."""
+    root = Path(unzip_dir) / "binaries"
+    try:
+        if not root.is_dir():
+            held = "; the FMU has no binaries/ folder (a source-only FMU: compile it for this platform)"
+        else:
+            files = sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+            shown = ", ".join(files[:8]) + (f", ... ({len(files)} files)" if len(files) > 8 else "")
+            held = f"; binaries/ holds: {shown}" if files else "; its binaries/ folder is empty"
+    except OSError as err:
+        held = f"; binaries/ cannot be listed ({err.strerror or err})"
+    return LoadError("load", f"cannot load the FMU's binary for this platform: {exc}{held}")
 
 
 class StepResult(NamedTuple):
