@@ -381,7 +381,9 @@ def test_the_cli_writes_both_reports_and_returns_its_exit_status(broken_fmus, tm
     not_fmu.write_text("not a zip")
     assert main(["check", str(not_fmu), "--out", str(out)]) == 2
     assert "not a zip archive" in json.loads((out / "report.json").read_text())["fmus"][0]["error"]
-    assert main(["check", str(broken_fmus["CheckToyGood"]), "--only", "nothing"]) == 2
+    fresh = tmp_path / "untouched"
+    assert main(["check", str(broken_fmus["CheckToyGood"]), "--only", "nothing", "--out", str(fresh)]) == 2
+    assert not fresh.exists()  # a usage error leaves no folder (nor a lock) behind
 
 
 @pytest.mark.parametrize("args", [["--timeout", "0"], ["--timeout", "-1"], ["--timeout", "nan"],

@@ -21,6 +21,16 @@ from cosim.engine.master import run
 from cosim.engine.system import validate
 from cosim.studies import remus_fins
 
+
+@pytest.fixture(autouse=True, scope="module")
+def _session_fmus(fmu_dir):
+    """Bare FMU names and the command line resolve to the session's freshly built FMUs (never the
+    checkout's artifacts/, which a parallel worker may be building into)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("COSIM_FMU_DIR", str(fmu_dir))
+        yield fmu_dir
+
+
 SHORT = {"system.stop_time": 5.0, "recording.interval": 0.01}
 
 

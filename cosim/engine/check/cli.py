@@ -65,6 +65,11 @@ def main(args: argparse.Namespace) -> int:
             print(f"{c.id:34s} {c.klass:9s} {c.title}  [{c.clause}]")
         return 0
     only = [s.strip() for s in args.only.split(",") if s.strip()] if args.only else None
+    try:
+        select(only)  # an unknown check is a usage error, before the output folder is touched
+    except ValueError as exc:
+        print(f"check: {exc}", file=sys.stderr)
+        return 2
     pairs = []
     for item in getattr(args, "parameters", None) or []:
         name, eq, value = item.partition("=")
