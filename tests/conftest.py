@@ -36,6 +36,31 @@ if str(_TESTS / "compliance") not in sys.path:
     sys.path.insert(0, str(_TESTS / "compliance"))
 
 
+_OWN_FMU_DIR = "_COSIM_TEST_FMU_DIR"  # the COSIM_FMU_DIR this conftest set (inherited by xdist workers)
+
+
+def pytest_configure(config):
+    """No test builds into the checkout's ``artifacts/fmus`` (which two xdist workers could write at
+    once, and which is the user's): a test that resolves the project's FMUs without naming a
+    directory gets one of its own process's (tests that need the default unset it themselves).  A
+    COSIM_FMU_DIR the user set is kept."""
+    if "COSIM_FMU_DIR" not in os.environ or os.environ.get(_OWN_FMU_DIR) == os.environ["COSIM_FMU_DIR"]:
+        import tempfile
+
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        d = tempfile.mkdtemp(prefix=f"cosim-test-fmus-{worker}-")
+        os.environ["COSIM_FMU_DIR"] = os.environ[_OWN_FMU_DIR] = d
+        config._cosim_own_fmu_dir = d
+
+
+def pytest_unconfigure(config):
+    d = getattr(config, "_cosim_own_fmu_dir", None)
+    if d is not None:
+        import shutil
+
+        shutil.rmtree(d, ignore_errors=True)  # the one directory pytest_configure made
+
+
 def built_once(tmp_path_factory, name: str, build: Callable[[Path], object]) -> Path:
     """A directory filled by ``build(dest)`` once per test run, also across pytest-xdist workers.
 
