@@ -65,16 +65,9 @@ def kept_samples(y: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray | No
     return np.unique(np.concatenate(keep))
 
 
-def _num(x: float) -> float | None:
-    """A float with 7 significant digits for JSON (None for NaN or inf: a gap in the plot)."""
-    if not math.isfinite(x):
-        return None
-    return float(f"{x:.7g}")
-
-
 def nums(values: Iterable[float]) -> list[float | None]:
-    """:func:`_num` of each of ``values`` (Python floats), in one comprehension: a report formats
-    about 240,000 of them."""
+    """Each of ``values`` (Python floats) with 7 significant digits for JSON, None for NaN or inf
+    (a gap in the plot); one comprehension: a report formats about 240,000 of them."""
     isfinite = math.isfinite
     return [float(f"{x:.7g}") if isfinite(x) else None for x in values]
 
