@@ -148,6 +148,15 @@ def cli_env(fmu_dir, tmp_path_factory) -> dict[str, str]:
     return env
 
 
+@_pytest.fixture(scope="module")
+def session_fmus(fmu_dir):
+    """``COSIM_FMU_DIR`` set to the session's FMUs for a module (its command-line calls in this
+    process and bare FMU names resolve to them: built once, never the checkout's artifacts/)."""
+    with _pytest.MonkeyPatch.context() as mp:
+        mp.setenv("COSIM_FMU_DIR", str(fmu_dir))
+        yield fmu_dir
+
+
 @_pytest.fixture(scope="session")
 def toy_fmu_dir(tmp_path_factory) -> _Path:
     """A directory with ToySource.fmu, ToyGain.fmu and ToyIntegrator.fmu (pythonfmu)."""

@@ -28,11 +28,9 @@ FINS_STOP = 4.0
 
 
 @pytest.fixture(scope="module")
-def fmus(fmu_dir):
+def fmus(session_fmus):
     """The session's FMUs as the CLI's FMU directory (``ensure_built`` then finds them up to date)."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("COSIM_FMU_DIR", str(fmu_dir))
-        yield fmu_dir
+    return session_fmus
 
 
 @pytest.fixture(scope="module")

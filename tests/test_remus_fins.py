@@ -22,13 +22,8 @@ from cosim.engine.system import validate
 from cosim.studies import remus_fins
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _session_fmus(fmu_dir):
-    """Bare FMU names and the command line resolve to the session's freshly built FMUs (never the
-    checkout's artifacts/, which a parallel worker may be building into)."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("COSIM_FMU_DIR", str(fmu_dir))
-        yield fmu_dir
+#: the command line and bare FMU names on the session's FMUs (conftest.session_fmus)
+pytestmark = pytest.mark.usefixtures("session_fmus")
 
 
 SHORT = {"system.stop_time": 5.0, "recording.interval": 0.01}

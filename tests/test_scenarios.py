@@ -19,13 +19,8 @@ from cosim.engine.system import apply_overrides, load_system
 CHANNELS = ("d", "o", "t", "u", "q", "r")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _session_fmus(fmu_dir):
-    """Bare FMU names and the command line resolve to the session's freshly built FMUs (never the
-    checkout's artifacts/, which a parallel worker may be building into)."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("COSIM_FMU_DIR", str(fmu_dir))
-        yield fmu_dir
+#: the command line and bare FMU names on the session's FMUs (conftest.session_fmus)
+pytestmark = pytest.mark.usefixtures("session_fmus")
 
 
 def _params(system) -> dict[str, dict]:
@@ -33,7 +28,7 @@ def _params(system) -> dict[str, dict]:
 
 
 @pytest.fixture(scope="module")
-def paper_cli_run(_session_fmus, tmp_path_factory):
+def paper_cli_run(session_fmus, tmp_path_factory):
     """`python -m cosim run paper` at full length (200 s, 200,000 steps)."""
     out = tmp_path_factory.mktemp("paper_run")
     assert cli_main(["run", "paper", "--out", str(out)]) == 0
