@@ -396,11 +396,21 @@ def test_fmi3_instantiate_null_is_a_load_error(tiny3):
 
 
 def test_extracted_fmu_is_private_and_cleaned(tiny3):
-    d = Path(fmi.extracted_fmu(tiny3))
-    assert (d / "modelDescription.xml").exists() and fmi.extracted_fmu(tiny3) == str(d)
-    assert fmi.resource_path(d).endswith(os.sep) and "%" not in str(d)
-    fmi.cleanup_extracted()
-    assert not d.exists()
+    """In a child process: ``cleanup_extracted`` removes every extraction of its process, and in this
+    one that would pull the folders from under FMUs other tests of this worker still have loaded."""
+    code = """if True:
+        import os, sys
+        from pathlib import Path
+        from cosim.engine import fmi
+        tiny3 = sys.argv[1]
+        d = Path(fmi.extracted_fmu(tiny3))
+        assert (d / "modelDescription.xml").exists() and fmi.extracted_fmu(tiny3) == str(d)
+        assert fmi.resource_path(d).endswith(os.sep) and "%" not in str(d)
+        fmi.cleanup_extracted()
+        assert not d.exists()
+    """
+    r = subprocess.run([sys.executable, "-c", code, str(tiny3)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
 
 
 @pytest.mark.parametrize("layout, held", [
